@@ -1,0 +1,35 @@
+# vansdem: the commands the README names.  Everything runs with Debian's /usr/bin/python3, except
+# test-latest, which runs the same suite in a venv with the current DOLFINx (0.11 wheel).
+PY      := /usr/bin/python3
+MPIEXEC ?= mpirun
+SCENE   ?= scenes/dfg_2d1.toml
+export PYTHONPATH := $(CURDIR)
+# OpenMPI refuses root without these (MPICH ignores them)
+export OMPI_ALLOW_RUN_AS_ROOT := 1
+export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
+
+.PHONY: setup run test test-latest bench bench-quick clean
+
+setup:
+	@bash scripts/install-debian.sh
+
+run: setup
+	$(PY) -m coupling run $(SCENE)
+
+test: setup
+	$(PY) -m pytest -q tests
+	$(MPIEXEC) -n 2 $(PY) -m pytest -q -m mpi tests
+
+test-latest: setup
+	@venv=$$(bash scripts/venv-latest.sh | tail -n 1) && \
+	  $$venv/bin/python -m pytest -q tests && \
+	  $$venv/bin/mpirun -n 2 $$venv/bin/python -m pytest -q -m mpi tests
+
+bench: setup
+	$(PY) benchmarks/fluid_dfg.py
+
+bench-quick: setup
+	$(PY) benchmarks/fluid_dfg.py --quick
+
+clean:
+	rm -rf results .venv-latest

@@ -1,0 +1,157 @@
+"""Run a scene: mesh, fluid solver, time loop, output, summary.
+
+Until the coupled loop (``manager.py``) exists, scenes are fluid-only; this module is what
+``vansdem run`` calls.
+"""
+
+from __future__ import annotations
+
+import csv
+import io as _io
+import os
+import sys
+import time
+
+import numpy as np
+
+import fem_fluid
+from fem_fluid import _dolfinx as dx
+from fem_fluid.io import FieldOutput, write_atomic, write_json_atomic
+from fem_fluid.probe import PointProbe
+from meshes import benchmarks
+from meshes.load import from_msh
+
+from .postprocess import strouhal
+from .scene import Scene, check_tags
+
+
+def build_mesh(sc: Scene, comm):
+    m = sc.mesh
+    if m.generator:
+        return benchmarks.GENERATORS[m.generator](comm, level=m.level, order=m.order)
+    return from_msh(m.file, comm, gdim=m.dim)
+
+
+class _Recorder:
+    """Force and probe time series, written as CSV at the end (and at each output)."""
+
+    def __init__(self, sc: Scene, solver, tm, comm):
+        self.sc, self.solver, self.tm = sc, solver, tm
+        fs = sc.fluid.forces
+        self.scale = None
+        if fs is not None:
+            self.scale = 2.0 / (sc.fluid.params.density * fs.reference_velocity**2 * fs.reference_area)
+        pr = sc.fluid.probes
+        self.probe = PointProbe(tm.mesh, pr.points) if pr and pr.points else None
+        self.rows: list[dict] = []
+
+    def record(self, t: float) -> dict:
+        row = {"t": t}
+        if self.scale is not None:
+            F = self.solver.force(self.sc.fluid.forces.boundary, self.tm.facet_tags, self.tm.facet_names)
+            for i, c in enumerate("xyz"[: len(F)]):
+                row[f"F{c}"] = F[i]
+            row["cD"] = self.scale * F[0]
+            row["cL"] = self.scale * F[1]
+        if self.probe is not None:
+            p = self.probe(self.solver.pressure())[:, 0]
+            for i, val in enumerate(p):
+                row[f"p{i}"] = val
+            pd = self.sc.fluid.probes.pressure_difference
+            if pd:
+                row["dp"] = p[pd[0]] - p[pd[1]]
+        self.rows.append(row)
+        return row
+
+    def write(self, path: str, comm) -> None:
+        if comm.rank != 0 or not self.rows:
+            return
+        buf = _io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=list(self.rows[0]))
+        w.writeheader()
+        for r in self.rows:
+            w.writerow({k: f"{v:.12g}" for k, v in r.items()})
+        write_atomic(path, buf.getvalue())
+
+
+def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print) -> dict:
+    """Run ``sc``; returns the summary (also written to ``<output_dir>/summary.json``)."""
+    comm = comm or dx.MPI.COMM_WORLD
+    out = output_dir or sc.output_dir
+    say = log if comm.rank == 0 else (lambda *a, **k: None)
+    wall0 = time.perf_counter()
+    if comm.rank == 0:
+        os.makedirs(out, exist_ok=True)
+    comm.barrier()
+
+    t0 = time.perf_counter()
+    tm = build_mesh(sc, comm)
+    t_mesh = time.perf_counter() - t0
+    check_tags(sc, tm.facet_names)
+    say(f"[vansdem] {sc.scene.name}: mesh {tm.num_cells()} cells ({t_mesh:.1f} s), "
+        f"{comm.size} rank(s), DOLFINx {dx.dolfinx.__version__}")
+
+    fl = sc.fluid
+    solver = fem_fluid.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, fl.params, fl.boundaries)
+    say(f"[vansdem] fluid: {fl.params.element}, {solver.num_dofs} dofs, solver preset "
+        f"'{solver.preset}', set-up {solver.setup_s:.1f} s")
+    fields = FieldOutput(solver, os.path.join(out, "fields"))
+    rec = _Recorder(sc, solver, tm, comm)
+    summary: dict = {"scene": sc.scene.name, "scene_file": os.path.abspath(sc.path),
+                     "dolfinx": dx.dolfinx.__version__, "ranks": comm.size,
+                     "cells": tm.num_cells(), "dofs": solver.num_dofs,
+                     "element": fl.params.element, "preset": solver.preset,
+                     "wall_mesh_s": t_mesh, "wall_setup_s": solver.setup_s}
+
+    if fl.params.steady:
+        its = solver.solve_steady()
+        fields.write(0.0)
+        row = rec.record(0.0)
+        say(f"[vansdem] steady solve: {its} Newton iterations, {solver.stats.wall_s:.2f} s")
+        summary.update({k: v for k, v in row.items() if k != "t"})
+    else:
+        end = sc.scene.end_time
+        dt = fl.params.dt
+        n_steps = int(round(end / dt))
+        out_every = max(1, int(round(sc.scene.output_interval / dt))) if sc.scene.output_interval > 0 else 0
+        fields.write(0.0)
+        last_print = time.perf_counter()
+        for n in range(1, n_steps + 1):
+            its = solver.step(dt)
+            row = rec.record(solver.t)
+            if out_every and n % out_every == 0:
+                fields.write(solver.t)
+            now = time.perf_counter()
+            if now - last_print >= sc.scene.progress_interval or n == n_steps:
+                el = now - wall0
+                eta = el / n * (n_steps - n)
+                extra = "".join(f", {k} {row[k]:.5g}" for k in ("cD", "cL") if k in row)
+                say(f"[vansdem] step {n}/{n_steps} t = {solver.t:.5g}: {its} Newton its{extra}"
+                    f" | elapsed {el:.0f} s, ETA {eta:.0f} s")
+                sys.stdout.flush()
+                last_print = now
+        if not out_every or n_steps % out_every:
+            fields.write(solver.t)
+        ts = {k: np.array([r[k] for r in rec.rows]) for k in rec.rows[0]}
+        summary["steps"] = n_steps
+        summary["end_time"] = solver.t
+        half = ts["t"] >= 0.5 * end
+        for k in ("cD", "cL", "dp"):
+            if k in ts:
+                summary[f"{k}_max"] = float(ts[k][half].max())
+                summary[f"{k}_min"] = float(ts[k][half].min())
+        if "cL" in ts and sc.fluid.forces is not None:
+            fs = sc.fluid.forces
+            summary["St"] = strouhal(ts["t"], ts["cL"], fs.length, fs.reference_velocity,
+                                     t_from=0.5 * end)
+    fields.close()
+    rec.write(os.path.join(out, "history.csv"), comm)
+    st = solver.stats
+    summary.update({"newton_iterations": st.newton_iterations,
+                    "linear_iterations": st.linear_iterations, "solves": st.solves,
+                    "wall_solve_s": st.wall_s, "wall_total_s": time.perf_counter() - wall0,
+                    "fields": os.path.abspath(fields.filename),
+                    "history": os.path.abspath(os.path.join(out, "history.csv"))})
+    if comm.rank == 0:
+        write_json_atomic(os.path.join(out, "summary.json"), summary)
+    return summary

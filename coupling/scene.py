@@ -1,0 +1,303 @@
+"""TOML scene -> validated, typed configuration.
+
+Every section is a frozen dataclass; :func:`build` checks a TOML table against it (unknown keys,
+types) and the dataclass checks its values.  Every error is a :class:`SceneError` whose message
+starts with the scene key (``fluid.viscosity = -1.0: must be ...``), so the CLI can print it and
+exit with code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+import types
+import typing
+from dataclasses import dataclass
+
+from fem_fluid.boundary import NoSlip, Outlet, Slip, VelocityInlet
+from fem_fluid.errors import FluidError
+from fem_fluid.params import FluidParams, SolverOptions, Stabilisation
+from meshes.load import MeshError
+
+
+class SceneError(Exception):
+    """A scene that cannot be run; the message names the key, the value and what is allowed."""
+
+
+# --- sections that exist only in scenes -----------------------------------------------------------
+@dataclass(frozen=True)
+class SceneSection:
+    """``[scene]``: name, run length and output."""
+
+    name: str = "scene"
+    output_dir: str = ""
+    end_time: float = 0.0
+    output_interval: float = 0.0
+    progress_interval: float = 5.0
+
+    def __post_init__(self):
+        _req(self.name.replace("_", "").replace("-", "").isalnum(), "name", self.name,
+             "letters, digits, '-' and '_' only")
+        _req(math.isfinite(self.end_time) and self.end_time >= 0, "end_time", self.end_time,
+             "must be >= 0 (s); 0 for a steady scene")
+        _req(self.output_interval >= 0, "output_interval", self.output_interval,
+             "must be >= 0 (s of simulated time; 0 writes only the final state)")
+        _req(self.progress_interval > 0, "progress_interval", self.progress_interval,
+             "must be > 0 (s of wall time between progress lines)")
+
+
+MESH_GENERATORS = ("dfg-2d", "dfg-3d")
+
+
+@dataclass(frozen=True)
+class MeshSection:
+    """``[mesh]``: a generator with its level and geometry order, or a gmsh ``file``."""
+
+    generator: str = ""
+    file: str = ""
+    level: int = 0
+    order: int = 1
+    dim: int = 0
+
+    def __post_init__(self):
+        _req(bool(self.generator) != bool(self.file), "generator", self.generator or None,
+             "give exactly one of mesh.generator and mesh.file")
+        if self.generator:
+            _req(self.generator in MESH_GENERATORS, "generator", self.generator,
+                 f"one of {MESH_GENERATORS}")
+        else:
+            _req(self.dim in (2, 3), "dim", self.dim, "2 or 3 (needed with mesh.file)")
+        _req(0 <= self.level <= 8, "level", self.level, "an integer in 0..8")
+        _req(self.order in (1, 2), "order", self.order, "1 (straight) or 2 (curved cells)")
+
+
+@dataclass(frozen=True)
+class ForcesSection:
+    """``[fluid.forces]``: drag and lift on a boundary, as coefficients
+    c = 2 F / (ρ U² A) with A the reference area (a length in 2D); the Strouhal number of the
+    lift uses ``reference_length`` (default: the reference area, i.e. the 2D length)."""
+
+    boundary: str = ""
+    reference_velocity: float = 1.0
+    reference_area: float = 1.0
+    reference_length: float = 0.0
+
+    @property
+    def length(self) -> float:
+        return self.reference_length or self.reference_area
+
+    def __post_init__(self):
+        _req(bool(self.boundary), "boundary", self.boundary, "the name of a boundary tag")
+        _req(self.reference_velocity > 0, "reference_velocity", self.reference_velocity, "must be > 0")
+        _req(self.reference_area > 0, "reference_area", self.reference_area, "must be > 0")
+        _req(self.reference_length >= 0, "reference_length", self.reference_length, "must be >= 0")
+
+
+@dataclass(frozen=True)
+class ProbesSection:
+    """``[fluid.probes]``: points whose pressure and velocity are recorded; ``pressure_difference``
+    names two of them (by index) whose pressure difference is reported."""
+
+    points: tuple = ()
+    pressure_difference: tuple = ()
+
+    def __post_init__(self):
+        for i, p in enumerate(self.points):
+            _req(isinstance(p, (list, tuple)) and len(p) in (2, 3)
+                 and all(isinstance(c, (int, float)) for c in p), f"points[{i}]", p,
+                 "a list of 2 or 3 coordinates")
+        if self.pressure_difference:
+            _req(len(self.pressure_difference) == 2
+                 and all(isinstance(i, int) and 0 <= i < len(self.points)
+                         for i in self.pressure_difference),
+                 "pressure_difference", list(self.pressure_difference),
+                 f"two indices into points (0..{len(self.points) - 1})")
+
+
+@dataclass(frozen=True)
+class FluidSection:
+    """``[fluid]``: :class:`fem_fluid.FluidParams` plus boundaries, forces and probes."""
+
+    params: FluidParams
+    boundaries: dict
+    forces: ForcesSection | None = None
+    probes: ProbesSection | None = None
+
+
+@dataclass(frozen=True)
+class Scene:
+    path: str
+    scene: SceneSection
+    mesh: MeshSection
+    fluid: FluidSection
+
+    @property
+    def output_dir(self) -> str:
+        return self.scene.output_dir or os.path.join("results", self.scene.name)
+
+
+def _req(ok, key, value, allowed):
+    if not ok:
+        raise SceneError(f"{key} = {value!r}: {allowed}")
+
+
+# --- generic table -> dataclass ---------------------------------------------------------------------
+def _type_ok(value, tp) -> bool:
+    origin = typing.get_origin(tp)
+    if tp is typing.Any:
+        return True
+    if origin in (typing.Union, types.UnionType):
+        return any(_type_ok(value, a) for a in typing.get_args(tp))
+    if tp is type(None):
+        return value is None
+    if tp is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if tp is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if tp in (tuple, list) or origin in (tuple, list):
+        return isinstance(value, (list, tuple))
+    if tp is dict or origin is dict:
+        return isinstance(value, dict)
+    if dataclasses.is_dataclass(tp):
+        return isinstance(value, dict)
+    if isinstance(tp, type):
+        return isinstance(value, tp)
+    return True
+
+
+def _type_name(tp) -> str:
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in typing.get_args(tp) if a is not type(None))
+    if dataclasses.is_dataclass(tp):
+        return "a table"
+    return {float: "a number", int: "an integer", bool: "true or false", str: "a string",
+            tuple: "a list", list: "a list", dict: "a table"}.get(tp, getattr(tp, "__name__", str(tp)))
+
+
+def build(cls, table: dict, path: str, skip: tuple[str, ...] = ()):
+    """Build dataclass ``cls`` from a TOML table; every error names ``path.key``."""
+    if not isinstance(table, dict):
+        raise SceneError(f"{path} = {table!r}: must be a table")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls) if f.name not in skip]
+    for k in table:
+        if k not in names:
+            raise SceneError(f"{path}.{k}: unknown key; allowed keys are {sorted(names)}")
+    kwargs = {}
+    for k, v in table.items():
+        tp = hints[k]
+        if not _type_ok(v, tp):
+            raise SceneError(f"{path}.{k} = {v!r}: must be {_type_name(tp)}")
+        if dataclasses.is_dataclass(tp):
+            v = build(tp, v, f"{path}.{k}")
+        elif typing.get_origin(tp) in (typing.Union, types.UnionType) and isinstance(v, dict):
+            sub = [a for a in typing.get_args(tp) if dataclasses.is_dataclass(a)]
+            if sub:
+                v = build(sub[0], v, f"{path}.{k}")
+        elif tp is tuple or typing.get_origin(tp) is tuple:
+            v = tuple(v)
+        elif tp is float:
+            v = float(v)
+        kwargs[k] = v
+    try:
+        return cls(**kwargs)
+    except (SceneError, FluidError, MeshError) as e:
+        raise SceneError(f"{path}.{e}") from None
+
+
+BOUNDARY_TYPES = {
+    "velocity-inlet": VelocityInlet,
+    "no-slip": NoSlip,
+    "slip": Slip,
+    "outlet": Outlet,
+    "pressure-outlet": Outlet,
+}
+
+
+def _boundary(name: str, table: dict):
+    path = f"fluid.boundaries.{name}"
+    if not isinstance(table, dict) or "type" not in table:
+        raise SceneError(f"{path}: needs a 'type', one of {sorted(BOUNDARY_TYPES)}")
+    kind = table["type"]
+    if kind not in BOUNDARY_TYPES:
+        raise SceneError(f"{path}.type = {kind!r}: one of {sorted(BOUNDARY_TYPES)}")
+    rest = {k: v for k, v in table.items() if k != "type"}
+    if kind == "pressure-outlet" and "pressure" not in rest:
+        raise SceneError(f"{path}.pressure: a pressure-outlet needs a pressure (Pa)")
+    if kind == "velocity-inlet" and rest.get("profile") == "function":
+        raise SceneError(f"{path}.profile = 'function': Python profiles are for scripts; a scene "
+                         "takes 'uniform', 'parabolic' or 'pipe'")
+    return build(BOUNDARY_TYPES[kind], rest, path, skip=("function", "function_kind"))
+
+
+def _fluid(table: dict) -> FluidSection:
+    if not isinstance(table, dict):
+        raise SceneError(f"fluid = {table!r}: must be a table")
+    t = dict(table)
+    boundaries = t.pop("boundaries", None)
+    forces = t.pop("forces", None)
+    probes = t.pop("probes", None)
+    if not boundaries:
+        raise SceneError("fluid.boundaries: missing; give one table per boundary tag name")
+    params = build(FluidParams, t, "fluid")
+    bnd = {name: _boundary(name, spec) for name, spec in boundaries.items()}
+    return FluidSection(
+        params=params,
+        boundaries=bnd,
+        forces=None if forces is None else build(ForcesSection, forces, "fluid.forces"),
+        probes=None if probes is None else build(ProbesSection, probes, "fluid.probes"),
+    )
+
+
+def load_scene(path: str) -> Scene:
+    """Read and validate a scene file; raises :class:`SceneError` with the offending key."""
+    if not os.path.isfile(path):
+        raise SceneError(f"scene file {path!r}: no such file")
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{path}: not valid TOML: {e}") from None
+    allowed = {"scene", "mesh", "fluid"}
+    for k in data:
+        if k not in allowed:
+            raise SceneError(f"{k}: unknown section; allowed sections are {sorted(allowed)}")
+    for k in ("mesh", "fluid"):
+        if k not in data:
+            raise SceneError(f"[{k}]: missing section")
+    scene = build(SceneSection, data.get("scene", {}), "scene")
+    mesh = build(MeshSection, data["mesh"], "mesh")
+    fluid = _fluid(data["fluid"])
+    sc = Scene(path=path, scene=scene, mesh=mesh, fluid=fluid)
+    check(sc)
+    return sc
+
+
+def check(sc: Scene) -> None:
+    """Combinations that the sections cannot check alone."""
+    steady = sc.fluid.params.steady
+    if steady and sc.scene.end_time > 0:
+        raise SceneError(f"scene.end_time = {sc.scene.end_time}: a steady scene "
+                         "(fluid.steady = true) has no end time; remove it or set steady = false")
+    if not steady and sc.scene.end_time <= 0:
+        raise SceneError("scene.end_time: a transient scene (fluid.steady = false) needs "
+                         "end_time > 0")
+    if not steady and sc.fluid.params.dt > sc.scene.end_time:
+        raise SceneError(f"fluid.dt = {sc.fluid.params.dt}: larger than scene.end_time = "
+                         f"{sc.scene.end_time}")
+
+
+def check_tags(sc: Scene, facet_names: dict[str, int]) -> None:
+    """Boundary names of the scene against the tags of the mesh (after the mesh is built)."""
+    for name in sc.fluid.boundaries:
+        if name not in facet_names:
+            raise SceneError(f"fluid.boundaries.{name}: the mesh has no boundary tag {name!r}; "
+                             f"its tags are {sorted(facet_names)}")
+    missing = sorted(set(facet_names) - set(sc.fluid.boundaries))
+    if missing:
+        raise SceneError(f"fluid.boundaries: no condition for mesh boundary tag(s) {missing}")
+    if sc.fluid.forces is not None and sc.fluid.forces.boundary not in facet_names:
+        raise SceneError(f"fluid.forces.boundary = {sc.fluid.forces.boundary!r}: the mesh has "
+                         f"tags {sorted(facet_names)}")

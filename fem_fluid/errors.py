@@ -1,0 +1,12 @@
+"""The one exception type of ``fem_fluid``."""
+
+
+class FluidError(Exception):
+    """Bad input to the fluid solver (names the argument, the value and what is allowed), or a
+    solve that failed (names the solver, PETSc's reason and the iteration count)."""
+
+
+def require(ok: bool, name: str, value, allowed: str) -> None:
+    """Raise :class:`FluidError` ``"<name> = <value>: <allowed>"`` unless ``ok``."""
+    if not ok:
+        raise FluidError(f"{name} = {value!r}: {allowed}")

@@ -1,0 +1,110 @@
+"""Typed, validated parameters of the fluid solver (SI units).
+
+Each dataclass checks itself in ``__post_init__`` and raises :class:`FluidError` naming the field,
+the value and what is allowed; ``coupling.scene`` reads TOML into these classes and prefixes the
+scene key path to the message.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .errors import require
+
+ELEMENTS = ("P1-P1", "P2-P1")
+MODELS = ("A", "B")
+SCHEMES = ("bdf1", "bdf2")
+NONLINEAR = ("newton", "picard")
+PRESETS = ("auto", "direct", "iterative", "asm")
+
+
+@dataclass(frozen=True)
+class Stabilisation:
+    """Residual-based stabilisation switches; ``None`` means the element's default
+    (all on for equal-order P1-P1, all off for inf-sup stable Taylor-Hood P2-P1)."""
+
+    supg: bool | None = None
+    pspg: bool | None = None
+    lsic: bool | None = None
+
+    def resolved(self, element: str) -> "Stabilisation":
+        on = element == "P1-P1"
+        return Stabilisation(
+            supg=on if self.supg is None else self.supg,
+            pspg=on if self.pspg is None else self.pspg,
+            lsic=on if self.lsic is None else self.lsic,
+        )
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Nonlinear and linear solver settings.
+
+    ``preset``: ``direct`` (MUMPS LU), ``iterative`` (FGMRES + Schur-complement field split with
+    algebraic multigrid on both blocks: hypre where PETSc has it, else GAMG), ``asm`` (GMRES +
+    additive Schwarz with ILU sub-solves), ``auto`` (direct below ``direct_max_dofs`` dofs).
+    ``petsc_options`` are set last under the prefix ``vansdem_fluid_`` and override everything.
+    """
+
+    preset: str = "auto"
+    nonlinear: str = "newton"
+    rtol: float = 1e-9
+    atol: float = 1e-11
+    max_it: int = 25
+    jacobian_lag: int = 1
+    direct_max_dofs: int = 200_000
+    petsc_options: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        require(self.preset in PRESETS, "preset", self.preset, f"one of {PRESETS}")
+        require(self.nonlinear in NONLINEAR, "nonlinear", self.nonlinear, f"one of {NONLINEAR}")
+        require(0 < self.rtol < 1, "rtol", self.rtol, "must be in (0, 1)")
+        require(self.atol >= 0, "atol", self.atol, "must be >= 0")
+        require(self.max_it >= 1, "max_it", self.max_it, "must be >= 1")
+        require(self.jacobian_lag >= 1, "jacobian_lag", self.jacobian_lag,
+                "must be >= 1 (1 = new Jacobian every Newton iteration)")
+        require(self.direct_max_dofs >= 0, "direct_max_dofs", self.direct_max_dofs, "must be >= 0")
+        for k, v in self.petsc_options.items():
+            require(isinstance(k, str) and not k.startswith("-"), "petsc_options key", k,
+                    "a PETSc option name without the leading '-' (e.g. 'ksp_type')")
+            require(isinstance(v, (str, int, float, bool)) or v is None, f"petsc_options.{k}", v,
+                    "a string, number, boolean or empty value")
+
+
+@dataclass(frozen=True)
+class FluidParams:
+    """Physical and numerical parameters of the VANS solver.
+
+    ``model``: VANS model "A" or "B" (Zhou et al. 2010, J. Fluid Mech. 661); with no void fraction
+    both reduce to incompressible Navier-Stokes.  ``alpha_dt``: include the ∂α_f/∂t term of the
+    continuity equation (needs a transient run).
+    """
+
+    density: float = 1.0
+    viscosity: float = 1e-3
+    element: str = "P1-P1"
+    model: str = "A"
+    steady: bool = False
+    dt: float = 0.01
+    scheme: str = "bdf2"
+    gravity: tuple = ()
+    alpha_dt: bool = True
+    stabilisation: Stabilisation = field(default_factory=Stabilisation)
+    solver: SolverOptions = field(default_factory=SolverOptions)
+
+    def __post_init__(self):
+        require(math.isfinite(self.density) and self.density > 0, "density", self.density,
+                "must be a finite number > 0 (kg/m^3)")
+        require(math.isfinite(self.viscosity) and self.viscosity > 0, "viscosity", self.viscosity,
+                "must be a finite number > 0 (dynamic viscosity, Pa s)")
+        require(self.element in ELEMENTS, "element", self.element, f"one of {ELEMENTS}")
+        require(self.model in MODELS, "model", self.model, f"one of {MODELS}")
+        require(self.scheme in SCHEMES, "scheme", self.scheme, f"one of {SCHEMES}")
+        require(math.isfinite(self.dt) and self.dt > 0, "dt", self.dt, "must be a finite number > 0 (s)")
+        require(all(isinstance(g, (int, float)) and math.isfinite(g) for g in self.gravity),
+                "gravity", self.gravity, "a list of finite numbers, one per dimension (m/s^2)")
+
+    @property
+    def nu(self) -> float:
+        return self.viscosity / self.density

@@ -1,0 +1,48 @@
+"""Point evaluation of DOLFINx Functions, gathered so that every rank gets every value."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _dolfinx as dx
+
+
+class PointProbe:
+    """Evaluate Functions at fixed points; the cell search is done once, at construction.
+
+    Values come back on every rank, in the order of ``points`` (NaN where a point lies outside
+    the mesh).  A point on a boundary between ranks is taken from the lowest rank that has it.
+    """
+
+    def __init__(self, msh, points):
+        pts = np.zeros((len(points), 3))
+        P = np.asarray(points, dtype=float).reshape(len(points), -1)
+        pts[:, : P.shape[1]] = P
+        self.msh = msh
+        self.points = pts
+        tree = dx.bb_tree(msh, msh.topology.dim)
+        cand = dx.compute_collisions_points(tree, pts)
+        cells = dx.dolfinx.geometry.compute_colliding_cells(msh, cand, pts)
+        found = np.full(len(pts), -1, dtype=np.int32)
+        for i in range(len(pts)):
+            c = cells.links(i)
+            if len(c):
+                found[i] = c[0]
+        comm = msh.comm
+        have = np.where(found >= 0, comm.rank, comm.size)
+        owner = np.empty_like(have)
+        comm.Allreduce(have, owner, op=dx.MPI.MIN)
+        self._mine = np.where(owner == comm.rank)[0]
+        self._cells = found[self._mine]
+        self.missing = np.where(owner == comm.size)[0]
+
+    def __call__(self, u) -> np.ndarray:
+        """Values of ``u`` at the points, shape (n_points, value_size)."""
+        vs = int(np.prod(u.ufl_shape)) if u.ufl_shape else 1
+        local = np.zeros((len(self.points), vs))
+        if len(self._mine):
+            local[self._mine] = np.asarray(u.eval(self.points[self._mine], self._cells)).reshape(-1, vs)
+        out = np.empty_like(local)
+        self.msh.comm.Allreduce(local, out, op=dx.MPI.SUM)
+        out[self.missing] = np.nan
+        return out

@@ -1,0 +1,412 @@
+"""FluidSolver: the VANS equations on a mesh, with PETSc SNES/KSP; the only module that touches
+PETSc solvers.
+
+One monolithic mixed space (velocity, pressure) keeps assembly identical on every DOLFINx
+version.  Each time step (or the steady problem) is one SNES solve: Newton by default (the
+stabilisation parameters are frozen at the current iterate, so the Jacobian omits only their
+derivative), or Picard (convecting velocity frozen).  Every option can be overridden under the
+prefix ``vansdem_fluid_``.  A diverged solve raises :class:`FluidError` with PETSc's reason.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import ufl
+import ufl.core.expr
+
+from . import _dolfinx as dx
+from . import vans
+from .boundary import BoundaryConditions, BoundarySpec
+from .errors import FluidError
+from .params import FluidParams
+
+PETSc = dx.PETSc
+fem = dx.dolfinx.fem
+
+
+@functools.lru_cache(maxsize=None)
+def petsc_has(pc_type: str, solver_type: str | None = None) -> bool:
+    """Whether this PETSc build has a preconditioner (e.g. ``hypre``) or factor package."""
+    try:
+        A = PETSc.Mat().createAIJ([1, 1], comm=PETSc.COMM_SELF)
+        A.setUp()
+        A.setValue(0, 0, 1.0)
+        A.assemble()
+        pc = PETSc.PC().create(PETSc.COMM_SELF)
+        pc.setOperators(A)
+        pc.setType(pc_type)
+        if solver_type:
+            pc.setFactorSolverType(solver_type)
+        pc.setUp()
+        pc.destroy()
+        A.destroy()
+        return True
+    except PETSc.Error:
+        return False
+
+
+def _reason_name(enum, value: int) -> str:
+    names = {v: k for k, v in vars(enum).items() if isinstance(v, int) and not k.startswith("_")}
+    return names.get(value, str(value))
+
+
+@dataclass
+class SolveStats:
+    solves: int = 0
+    newton_iterations: int = 0
+    linear_iterations: int = 0
+    wall_s: float = 0.0
+    history: list = field(default_factory=list)
+
+
+class FluidSolver:
+    """Incompressible VANS (model A or B) on ``msh``.
+
+    Args:
+        msh: DOLFINx mesh (affine or curved).
+        facet_tags: facet MeshTags; ``facet_names`` maps tag names to their ids.
+        params: physical and numerical parameters.
+        boundaries: tag name -> boundary spec (every facet tag needs one).
+        alpha: void fraction: None (α ≡ 1, plain Navier-Stokes: no void-fraction term is built),
+            a Function (P1 or DG0; the caller updates it before each step), or a UFL expression.
+        source: momentum source S (N/m³): None, a vector Function, or a UFL vector expression.
+    """
+
+    def __init__(self, msh, facet_tags, facet_names: dict[str, int], params: FluidParams,
+                 boundaries: dict[str, BoundarySpec], alpha=None, source=None):
+        t0 = time.perf_counter()
+        self.msh = msh
+        self.comm = msh.comm
+        self.params = params
+        gdim = msh.geometry.dim
+        self.gdim = gdim
+        ku = 1 if params.element == "P1-P1" else 2
+        Ve = dx.element("Lagrange", msh, ku, shape=(gdim,))
+        Qe = dx.element("Lagrange", msh, 1)
+        self.W = dx.functionspace(msh, dx.mixed_element([Ve, Qe]))
+        self.V, self.V_to_W = self.W.sub(0).collapse()
+        self.Q, self.Q_to_W = self.W.sub(1).collapse()
+        self.V_to_W = np.asarray(self.V_to_W)
+        self.Q_to_W = np.asarray(self.Q_to_W)
+        W = self.W
+        self.w = fem.Function(W, name="w")
+        self.w_n = fem.Function(W)
+        self.w_nm1 = fem.Function(W)
+        self.w_k = fem.Function(W)  # iterate at which the stabilisation parameters are frozen
+        self.t = 0.0
+        self._dt_prev = None
+        self._steps = 0
+        self.stats = SolveStats()
+
+        rho = params.density
+        mu = params.viscosity
+        self.rho_c = fem.Constant(msh, dx.ScalarType(rho))
+        self.mu_c = fem.Constant(msh, dx.ScalarType(mu))
+        model = params.model
+        stab = params.stabilisation.resolved(params.element)
+        self.stab = stab
+        transient = not params.steady
+
+        self.alpha = alpha
+        a = 1.0 if alpha is None else alpha
+        self._alpha_hist = None
+        u, p = ufl.split(self.w)
+        v, q = ufl.TestFunctions(W)
+        u_n, _ = ufl.split(self.w_n)
+        u_nm1, _ = ufl.split(self.w_nm1)
+        u_k, _ = ufl.split(self.w_k)
+
+        self.inv_dt = fem.Constant(msh, dx.ScalarType(0.0 if params.steady else 1.0 / params.dt))
+        self.bdf = [fem.Constant(msh, dx.ScalarType(c)) for c in (1.0, -1.0, 0.0)]
+        dudt = dalpha_dt = None
+        if transient:
+            a0, a1, a2 = self.bdf
+            dudt = (a0 * u + a1 * u_n + a2 * u_nm1) * self.inv_dt
+            if params.alpha_dt and isinstance(alpha, fem.Function):
+                a_n = alpha.copy()
+                a_nm1 = alpha.copy()
+                self._alpha_hist = (a_n, a_nm1)
+                dalpha_dt = (a0 * alpha + a1 * a_n + a2 * a_nm1) * self.inv_dt
+        g = None
+        if params.gravity and any(params.gravity):
+            if len(params.gravity) != gdim:
+                raise FluidError(f"gravity = {list(params.gravity)}: needs {gdim} components")
+            g = fem.Constant(msh, np.asarray(params.gravity, dtype=dx.ScalarType))
+        self.source = source
+
+        h = ufl.CellDiameter(msh) / ku
+        nu = mu / rho
+
+        def residual(u_adv):
+            tau = vans.stress(u, self.mu_c)
+            R_c = vans.continuity_residual(a, dalpha_dt, u)
+            F = (vans.convection(self.rho_c, a, u, u_adv, v) + vans.viscous(model, a, tau, v)
+                 + vans.pressure(model, a, p, v) + vans.continuity(R_c, q))
+            if dudt is not None:
+                F += vans.inertia(self.rho_c, a, dudt, v)
+            fb = vans.body_force(self.rho_c, a, source, g, v)
+            if fb is not None:
+                F += fb
+            if stab.supg or stab.pspg or stab.lsic:
+                tau_m = vans.tau_momentum(u_k, h, nu, self.inv_dt)
+            if stab.supg or stab.pspg:
+                R_m = vans.momentum_residual(model, self.rho_c, self.mu_c, a, u, u_adv, p, dudt,
+                                             source, g)
+                if stab.supg:
+                    F += vans.supg(tau_m, u_adv, v, R_m)
+                if stab.pspg:
+                    F += vans.pspg(tau_m, self.rho_c, q, R_m)
+            if stab.lsic:
+                F += vans.lsic(vans.tau_continuity(tau_m, h, gdim), self.rho_c, v, R_c)
+            return F
+
+        self.bc = BoundaryConditions(W, self.V, self.V_to_W, facet_tags, facet_names, boundaries,
+                                     model, self.rho_c, a, u, v)
+        F = residual(u)
+        if self.bc.natural is not None:
+            F += self.bc.natural
+        self._F_ufl = F
+        picard = params.solver.nonlinear == "picard"
+        F_lin = F if not picard else residual(u_k) + (self.bc.natural or 0)
+        J = ufl.derivative(F_lin, self.w, ufl.TrialFunction(W))
+        self.bcs = list(self.bc.bcs)
+        if not self.bc.outlets:
+            self.bcs.append(self._pressure_pin())
+        self.F_form = dx.form(F)
+        self.J_form = dx.form(J)
+        self._force_phi = fem.Function(W)
+        self._force_form = None
+        self.u_out = self.p_out = None
+        self._setup_snes()
+        self.setup_s = time.perf_counter() - t0
+
+    # --- set-up helpers -----------------------------------------------------------------------
+    def _pressure_pin(self):
+        """Fix the pressure at one dof when no boundary sets its level (pure velocity BCs).
+
+        The dof is the one with the smallest coordinates (lexicographic), found identically on
+        every partition; ghosts of it are included so lifting stays consistent."""
+        X = self.Q.tabulate_dof_coordinates()
+        n_own = self.Q.dofmap.index_map.size_local
+        key = X[:n_own, 0] + 1e-3 * X[:n_own, 1] + 1e-6 * X[:n_own, 2]
+        local = (float(key.min()), tuple(X[int(np.argmin(key))])) if n_own else (np.inf, ())
+        best = min(self.comm.allgather(local), key=lambda kv: kv[0])
+        x0 = np.array(best[1])
+        self.pressure_pin_point = x0
+
+        def marker(x):
+            return np.linalg.norm(x.T - x0, axis=1) < 1e-12 * (1.0 + np.linalg.norm(x0))
+
+        dofs = fem.locate_dofs_geometrical((self.W.sub(1), self.Q), marker)
+        zero = fem.Function(self.Q)
+        return fem.dirichletbc(zero, dofs, self.W.sub(1))
+
+    def _petsc_options(self) -> dict:
+        so = self.params.solver
+        n = self.W.dofmap.index_map.size_global * self.W.dofmap.index_map_bs
+        preset = so.preset
+        if preset == "auto":
+            preset = "direct" if n <= so.direct_max_dofs else "iterative"
+        self.preset = preset
+        opts = {"snes_type": "newtonls", "snes_linesearch_type": "basic"}
+        if preset == "direct":
+            opts.update(ksp_type="preonly", pc_type="lu", pc_factor_mat_solver_type="mumps")
+            if not petsc_has("lu", "mumps"):
+                opts["pc_factor_mat_solver_type"] = "superlu_dist"
+        elif preset == "asm":
+            opts.update(ksp_type="gmres", ksp_gmres_restart=200, ksp_rtol=1e-8, pc_type="asm",
+                        pc_asm_overlap=1, sub_pc_type="ilu", sub_pc_factor_levels=1)
+        else:  # iterative: Schur-complement field split, AMG on both blocks
+            amg = "hypre" if petsc_has("hypre") else "gamg"
+            opts.update(ksp_type="fgmres", ksp_gmres_restart=200, ksp_rtol=1e-8,
+                        ksp_max_it=2000, pc_type="fieldsplit", pc_fieldsplit_type="schur",
+                        pc_fieldsplit_schur_fact_type="full",
+                        pc_fieldsplit_schur_precondition="selfp",
+                        fieldsplit_u_ksp_type="gmres", fieldsplit_u_ksp_rtol=1e-2,
+                        fieldsplit_u_pc_type=amg, fieldsplit_p_ksp_type="preonly",
+                        fieldsplit_p_pc_type=amg)
+        opts.update(so.petsc_options)
+        return opts
+
+    def _setup_snes(self):
+        so = self.params.solver
+        self.A = dx.create_matrix(self.J_form)
+        self.b = dx.create_vector(self.F_form)
+        self.x = dx.petsc_vec(self.w)
+        snes = PETSc.SNES().create(self.comm)
+        prefix = "vansdem_fluid_"
+        snes.setOptionsPrefix(prefix)
+        opts = PETSc.Options()
+        self._opts = self._petsc_options()
+        for k, v in self._opts.items():
+            opts[prefix + k] = "" if v is None else (str(v).lower() if isinstance(v, bool) else v)
+        snes.setFunction(self._assemble_F, self.b)
+        snes.setJacobian(self._assemble_J, self.A)
+        snes.setTolerances(rtol=so.rtol, atol=so.atol, max_it=so.max_it)
+        if so.jacobian_lag > 1:
+            snes.setLagJacobian(so.jacobian_lag)
+        ksp = snes.getKSP()
+        ksp.setOperators(self.A)
+        if self._opts.get("pc_type") == "fieldsplit":
+            pc = ksp.getPC()
+            pc.setType("fieldsplit")
+            pc.setFieldSplitIS(("u", self._index_set(self.V_to_W)), ("p", self._index_set(self.Q_to_W)))
+        snes.setFromOptions()
+        ksp.setFromOptions()
+        for k in self._opts:
+            del opts[prefix + k]
+        self.snes = snes
+
+    def _index_set(self, sub_to_W):
+        im = self.W.dofmap.index_map
+        n_own = im.size_local * self.W.dofmap.index_map_bs
+        own = sub_to_W[sub_to_W < n_own]
+        return PETSc.IS().createGeneral(np.sort(own + im.local_range[0]).astype(np.int32),
+                                        comm=self.comm)
+
+    # --- SNES callbacks -------------------------------------------------------------------------
+    def _sync(self, x):
+        if x.handle != self.x.handle:
+            x.copy(self.x)
+        self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        self.w_k.x.array[:] = self.w.x.array
+
+    def _assemble_F(self, snes, x, b):
+        self._sync(x)
+        dx.assemble_vector(b, self.F_form, self.J_form, self.bcs, x0=self.x, alpha=-1.0)
+
+    def _assemble_J(self, snes, x, A, P):
+        self._sync(x)
+        dx.assemble_matrix(A, self.J_form, self.bcs)
+
+    # --- solving ----------------------------------------------------------------------------------
+    def _solve(self):
+        dx.set_bc(self.x, self.bcs)
+        self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        t0 = time.perf_counter()
+        self.snes.solve(None, self.x)
+        dt = time.perf_counter() - t0
+        reason = self.snes.getConvergedReason()
+        its = self.snes.getIterationNumber()
+        lin = self.snes.getLinearSolveIterations()
+        st = self.stats
+        st.solves += 1
+        st.newton_iterations += its
+        st.linear_iterations += lin
+        st.wall_s += dt
+        if reason <= 0:
+            kreason = self.snes.getKSP().getConvergedReason()
+            raise FluidError(
+                f"fluid solve diverged at t = {self.t:.6g}: SNES "
+                f"{_reason_name(PETSc.SNES.ConvergedReason, reason)} after {its} iterations "
+                f"(|F| = {self.snes.getFunctionNorm():.3e}); last KSP "
+                f"{_reason_name(PETSc.KSP.ConvergedReason, kreason)} "
+                f"(preset '{self.preset}', options prefix vansdem_fluid_)")
+        self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        if not np.all(np.isfinite(self.w.x.array)):
+            raise FluidError(f"fluid solve at t = {self.t:.6g} produced NaN/Inf")
+        return its
+
+    def solve_steady(self) -> int:
+        """Solve the steady problem; returns the Newton iteration count."""
+        if not self.params.steady:
+            raise FluidError("solve_steady() needs params.steady = True (use step() otherwise)")
+        self.bc.update(self.t)
+        return self._solve()
+
+    def step(self, dt: float | None = None) -> int:
+        """Advance one time step of ``dt`` (default ``params.dt``); returns Newton iterations."""
+        if self.params.steady:
+            raise FluidError("step() needs a transient solver (params.steady = False)")
+        dt = self.params.dt if dt is None else float(dt)
+        if not dt > 0:
+            raise FluidError(f"dt = {dt}: must be > 0")
+        bdf2 = self.params.scheme == "bdf2" and self._steps >= 1
+        if bdf2:
+            om = dt / self._dt_prev
+            coeffs = ((1 + 2 * om) / (1 + om), -(1 + om), om**2 / (1 + om))
+        else:
+            coeffs = (1.0, -1.0, 0.0)
+        for c, val in zip(self.bdf, coeffs):
+            c.value = val
+        self.inv_dt.value = 1.0 / dt
+        # initial guess: linear extrapolation in time when the history has it
+        if self._steps >= 1:
+            om = dt / self._dt_prev
+            self.w.x.array[:] = (1 + om) * self.w_n.x.array - om * self.w_nm1.x.array
+        self.t += dt
+        self.bc.update(self.t)
+        try:
+            its = self._solve()
+        except FluidError:
+            self.t -= dt
+            raise
+        self.w_nm1.x.array[:] = self.w_n.x.array
+        self.w_n.x.array[:] = self.w.x.array
+        if self._alpha_hist is not None:
+            a_n, a_nm1 = self._alpha_hist
+            a_nm1.x.array[:] = a_n.x.array
+            a_n.x.array[:] = self.alpha.x.array
+        self._dt_prev = dt
+        self._steps += 1
+        return its
+
+    # --- state ------------------------------------------------------------------------------------
+    def set_initial(self, u=None, p=None) -> None:
+        """Initial velocity/pressure: a callable f(x) -> (gdim, N) array, a UFL expression, or a
+        Function on the same mesh.  Also becomes the time history (w_n = w_nm1 = w)."""
+        for val, S, S_to_W in ((u, self.V, self.V_to_W), (p, self.Q, self.Q_to_W)):
+            if val is None:
+                continue
+            f = fem.Function(S)
+            if isinstance(val, ufl.core.expr.Expr) and not isinstance(val, fem.Function):
+                f.interpolate(dx.expression(val, S))
+            else:
+                f.interpolate(val)
+            self.w.x.array[S_to_W] = f.x.array
+        self.w.x.scatter_forward()
+        self.w_n.x.array[:] = self.w.x.array
+        self.w_nm1.x.array[:] = self.w.x.array
+
+    def velocity(self):
+        """Velocity as a Function of the collapsed velocity space (a copy)."""
+        u = fem.Function(self.V, name="velocity")
+        u.x.array[:] = self.w.x.array[self.V_to_W]
+        return u
+
+    def pressure(self):
+        p = fem.Function(self.Q, name="pressure")
+        p.x.array[:] = self.w.x.array[self.Q_to_W]
+        return p
+
+    @property
+    def num_dofs(self) -> int:
+        return self.W.dofmap.index_map.size_global * self.W.dofmap.index_map_bs
+
+    # --- post-processing --------------------------------------------------------------------------
+    def force(self, boundary: str, facet_tags, facet_names) -> np.ndarray:
+        """Force of the fluid on the tagged boundary (N; N/m in 2D), as the reaction of the
+        momentum residual: F_i = -R(u, p; φ_i) with φ_i = e_i on the boundary's velocity dofs and 0
+        elsewhere.  This equals ∮ σ n_body dS for the exact solution and converges at the rate of
+        the energy norm squared, much faster than integrating σn over the facets (Babuška & Miller
+        1984, CMAME 45:57; John 2004 for DFG)."""
+        if boundary not in facet_names:
+            raise FluidError(f"forces.boundary = {boundary!r}: the mesh has tags {sorted(facet_names)}")
+        if self._force_form is None:
+            self._force_form = dx.form(ufl.action(self._F_ufl, self._force_phi))
+        fdim = self.msh.topology.dim - 1
+        facets = facet_tags.indices[facet_tags.values == facet_names[boundary]]
+        self.w_k.x.array[:] = self.w.x.array
+        out = np.zeros(self.gdim)
+        for i in range(self.gdim):
+            Wi = self.W.sub(0).sub(i)
+            dofs = fem.locate_dofs_topological(Wi, fdim, facets)
+            self._force_phi.x.array[:] = 0.0
+            self._force_phi.x.array[dofs] = 1.0
+            val = fem.assemble_scalar(self._force_form)
+            out[i] = -self.comm.allreduce(val, op=dx.MPI.SUM)
+        return out

@@ -1,0 +1,145 @@
+"""Benchmark geometries as tagged gmsh models.
+
+DFG flow around a cylinder (Schäfer & Turek 1996, "Benchmark computations of laminar flow around
+a cylinder", Notes Numer. Fluid Mech. 52:547): channel H = 0.41, cylinder D = 0.1 centred at
+(0.2, 0.2) (2D, length 2.2) or (0.5, 0.2) (3D case Z, length 2.5, axis along z).
+
+Size levels: level 0 is the coarse test mesh; each level halves every mesh size (about 4x the
+cells in 2D, 8x in 3D).  ``order=2`` places the mid-edge nodes on the true geometry (curved
+cylinder), which the forces on the cylinder need for high-order accuracy.  ``write`` also saves
+the gmsh model as a ``.msh`` file.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .load import GmshSession, MeshError, TaggedMesh, from_gmsh_model
+
+H = 0.41
+D = 0.1
+
+
+def _check(level: int, order: int):
+    if not (isinstance(level, int) and 0 <= level <= 8):
+        raise MeshError(f"level = {level!r}: an integer in 0..8")
+    if order not in (1, 2):
+        raise MeshError(f"order = {order!r}: 1 (straight cells) or 2 (curved, second order)")
+
+
+def _size_field(gmsh, curves, h_near: float, h_far: float, dist_far: float):
+    """Mesh size h_near on ``curves`` (or surfaces in 3D) growing linearly to h_far at dist_far."""
+    f = gmsh.model.mesh.field
+    dist = f.add("Distance")
+    key = "CurvesList" if curves[0][0] == 1 else "SurfacesList"
+    f.setNumbers(dist, key, [c[1] for c in curves])
+    _set_number(f, dist, ("Sampling", "NumPointsPerCurve"), 200)  # renamed in gmsh 4.10
+    thr = f.add("Threshold")
+    _set_number(f, thr, ("InField", "IField"), dist)  # renamed in gmsh 4.11
+    _set_number(f, thr, ("SizeMin", "LcMin"), h_near)
+    _set_number(f, thr, ("SizeMax", "LcMax"), h_far)
+    f.setNumber(thr, "DistMin", 0.0)
+    f.setNumber(thr, "DistMax", dist_far)
+    f.setAsBackgroundMesh(thr)
+    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+
+
+def _set_number(field, tag: int, names, value):
+    """Set a field option under the first of ``names`` this gmsh knows (4.8 on Debian 12 has the
+    old ones)."""
+    for name in names:
+        try:
+            field.setNumber(tag, name, value)
+            return
+        except Exception:
+            continue
+    raise MeshError(f"gmsh field option {names[0]!r} (or {names[1:]}) unknown to this gmsh")
+
+
+def _name(gmsh, dim: int, tags, name: str, tag: int):
+    gmsh.model.addPhysicalGroup(dim, list(tags), tag)
+    gmsh.model.setPhysicalName(dim, tag, name)
+
+
+def dfg_2d(comm, level: int = 0, order: int = 2, h_cylinder: float = 0.016,
+           h_far: float = 0.05, write: str = "") -> TaggedMesh:
+    """DFG 2D channel with cylinder; facet tags ``inlet``, ``outlet``, ``walls``, ``cylinder``,
+    cell tag ``fluid``.  Level 0 has about 1,300 triangles."""
+    _check(level, order)
+    L = 2.2
+    s = 0.5**level
+    with GmshSession(comm) as gmsh:
+        if comm.rank == 0:
+            gmsh.model.add("dfg2d")
+            occ = gmsh.model.occ
+            rect = occ.addRectangle(0.0, 0.0, 0.0, L, H)
+            disk = occ.addDisk(0.2, 0.2, 0.0, D / 2, D / 2)
+            occ.cut([(2, rect)], [(2, disk)])
+            occ.synchronize()
+            surf = gmsh.model.getEntities(2)
+            groups = {"inlet": [], "outlet": [], "walls": [], "cylinder": []}
+            for dim, c in gmsh.model.getBoundary(surf, oriented=False):
+                x, y, _ = gmsh.model.occ.getCenterOfMass(dim, c)
+                if np.isclose(x, 0.0):
+                    groups["inlet"].append(c)
+                elif np.isclose(x, L):
+                    groups["outlet"].append(c)
+                elif np.isclose(y, 0.0) or np.isclose(y, H):
+                    groups["walls"].append(c)
+                else:
+                    groups["cylinder"].append(c)
+            _name(gmsh, 2, [t for _, t in surf], "fluid", 1)
+            for i, (name, tags) in enumerate(groups.items()):
+                _name(gmsh, 1, tags, name, i + 1)
+            _size_field(gmsh, [(1, c) for c in groups["cylinder"]], h_cylinder * s, h_far * s, 0.4)
+            gmsh.model.mesh.generate(2)
+            if order == 2:
+                gmsh.model.mesh.setOrder(2)
+            if write:
+                gmsh.write(write)
+        return from_gmsh_model(gmsh.model, comm, gdim=2)
+
+
+def dfg_3d(comm, level: int = 0, order: int = 1, h_cylinder: float = 0.03,
+           h_far: float = 0.08, write: str = "") -> TaggedMesh:
+    """DFG 3D channel (case Z: square section, cylinder through the whole height); facet tags
+    ``inlet``, ``outlet``, ``walls``, ``cylinder``, cell tag ``fluid``.  Level 0 has a few
+    thousand tetrahedra."""
+    _check(level, order)
+    L = 2.5
+    s = 0.5**level
+    with GmshSession(comm) as gmsh:
+        if comm.rank == 0:
+            gmsh.model.add("dfg3d")
+            occ = gmsh.model.occ
+            box = occ.addBox(0.0, 0.0, 0.0, L, H, H)
+            cyl = occ.addCylinder(0.5, 0.2, 0.0, 0.0, 0.0, H, D / 2)
+            occ.cut([(3, box)], [(3, cyl)])
+            occ.synchronize()
+            vol = gmsh.model.getEntities(3)
+            groups = {"inlet": [], "outlet": [], "walls": [], "cylinder": []}
+            for dim, f in gmsh.model.getBoundary(vol, oriented=False):
+                x, y, z = gmsh.model.occ.getCenterOfMass(dim, f)
+                if np.isclose(x, 0.0):
+                    groups["inlet"].append(f)
+                elif np.isclose(x, L):
+                    groups["outlet"].append(f)
+                elif any(np.isclose(c, v) for c in (y, z) for v in (0.0, H)):
+                    groups["walls"].append(f)
+                else:
+                    groups["cylinder"].append(f)
+            _name(gmsh, 3, [t for _, t in vol], "fluid", 1)
+            for i, (name, tags) in enumerate(groups.items()):
+                _name(gmsh, 2, tags, name, i + 1)
+            _size_field(gmsh, [(2, f) for f in groups["cylinder"]], h_cylinder * s, h_far * s, 0.4)
+            gmsh.model.mesh.generate(3)
+            if order == 2:
+                gmsh.model.mesh.setOrder(2)
+            if write:
+                gmsh.write(write)
+        return from_gmsh_model(gmsh.model, comm, gdim=3)
+
+
+GENERATORS = {"dfg-2d": dfg_2d, "dfg-3d": dfg_3d}
