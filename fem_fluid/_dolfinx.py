@@ -69,13 +69,16 @@ def geometry_degree(msh) -> int:
 # --- elements and spaces --------------------------------------------------------------------------
 def element(family: str, msh, degree: int, shape: tuple[int, ...] | None = None,
             discontinuous: bool = False):
-    """A Lagrange-type element: scalar when ``shape`` is None, else vector (``shape=(gdim,)``)."""
+    """A Lagrange-type element: scalar when ``shape`` is None, else vector (``shape=(gdim,)``) or
+    tensor (``shape=(gdim, gdim)``)."""
     if _MODERN:
         return basix.ufl.element(family, msh.basix_cell(), degree, shape=shape,
                                  discontinuous=discontinuous)
     fam = "DG" if discontinuous else family
     if shape is None:
         return ufl.FiniteElement(fam, msh.ufl_cell(), degree)
+    if len(shape) == 2:
+        return ufl.TensorElement(fam, msh.ufl_cell(), degree, shape=tuple(shape))
     return ufl.VectorElement(fam, msh.ufl_cell(), degree, dim=shape[0])
 
 

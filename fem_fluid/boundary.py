@@ -142,7 +142,7 @@ class BoundaryConditions:
     """Dirichlet BCs and natural boundary terms of the mixed space ``W`` for named specs."""
 
     def __init__(self, W, V, V_to_W, facet_tags, tag_names: dict[str, int],
-                 specs: dict[str, BoundarySpec], model: str, rho, alpha, u, v):
+                 specs: dict[str, BoundarySpec], model: str, rho, alpha, u, p, v):
         msh = W.mesh
         self.msh = msh
         fdim = msh.topology.dim - 1
@@ -173,9 +173,10 @@ class BoundaryConditions:
             elif isinstance(spec, Outlet):
                 self.outlets.append(name)
                 p0 = dx.dolfinx.fem.Constant(msh, dx.ScalarType(spec.pressure))
-                term = None
+                term = vans.outlet_pressure(model, alpha, p, v, n, ds(tag))
                 if spec.pressure != 0.0:
-                    term = vans.outlet_traction(model, alpha, p0, v, n, ds(tag))
+                    tr = vans.outlet_traction(model, alpha, p0, v, n, ds(tag))
+                    term = tr if term is None else term + tr
                 if spec.backflow > 0:
                     bf = vans.backflow(spec.backflow, rho, alpha, u, v, n, ds(tag))
                     term = bf if term is None else term + bf

@@ -22,18 +22,26 @@ PRESETS = ("auto", "direct", "iterative", "asm")
 @dataclass(frozen=True)
 class Stabilisation:
     """Residual-based stabilisation switches; ``None`` means the element's default
-    (all on for equal-order P1-P1, all off for inf-sup stable Taylor-Hood P2-P1)."""
+    (all on for equal-order P1-P1, all off for inf-sup stable Taylor-Hood P2-P1).
+    ``viscous_recovery``: put the viscous term back into the P1 residual from a recovered
+    (lumped-L2-projected) velocity gradient.  Off by default: it raises the L2 velocity order of
+    P1-P1 in viscous-dominated flow (Ethier-Steinman at ν = 1: 1.47 -> 1.88) but, being lagged in
+    the Jacobian, costs Newton iterations (about 1.8x the solve time on DFG 2D-1)."""
 
     supg: bool | None = None
     pspg: bool | None = None
     lsic: bool | None = None
+    viscous_recovery: bool = False
 
     def resolved(self, element: str) -> "Stabilisation":
         on = element == "P1-P1"
+        supg = on if self.supg is None else self.supg
+        pspg = on if self.pspg is None else self.pspg
         return Stabilisation(
-            supg=on if self.supg is None else self.supg,
-            pspg=on if self.pspg is None else self.pspg,
+            supg=supg,
+            pspg=pspg,
             lsic=on if self.lsic is None else self.lsic,
+            viscous_recovery=self.viscous_recovery and (supg or pspg),
         )
 
 

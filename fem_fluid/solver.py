@@ -63,6 +63,32 @@ class SolveStats:
     history: list = field(default_factory=list)
 
 
+class _GradientRecovery:
+    """G ≈ ∇u_h, continuous P1 tensor: lumped L2 projection G_i = ∫∇u_h φ_i / ∫φ_i.
+
+    Refreshed at every residual evaluation (so the residual is consistent at the solution) and
+    frozen in the Jacobian (a small, τ-weighted term)."""
+
+    def __init__(self, msh, u):
+        gdim = msh.geometry.dim
+        T = dx.functionspace(msh, dx.element("Lagrange", msh, 1, shape=(gdim, gdim)))
+        self.G = fem.Function(T, name="grad_u")
+        phi = ufl.TestFunction(T)
+        self._rhs = dx.form(ufl.inner(ufl.grad(u), phi) * ufl.dx)
+        ones = ufl.as_matrix([[1.0] * gdim] * gdim)
+        self._b = dx.create_vector(self._rhs)
+        mass = dx.create_vector(dx.form(ufl.inner(ones, phi) * ufl.dx))
+        dx.assemble_vector(mass, dx.form(ufl.inner(ones, phi) * ufl.dx))
+        self._inv_mass = mass.copy()
+        self._inv_mass.reciprocal()
+        self._g = dx.petsc_vec(self.G)
+
+    def update(self) -> None:
+        dx.assemble_vector(self._b, self._rhs)
+        self._g.pointwiseMult(self._b, self._inv_mass)
+        self._g.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+
+
 class FluidSolver:
     """Incompressible VANS (model A or B) on ``msh``.
 
@@ -113,6 +139,7 @@ class FluidSolver:
 
         self.alpha = alpha
         a = 1.0 if alpha is None else alpha
+        self._alpha_form = a
         self._alpha_hist = None
         u, p = ufl.split(self.w)
         v, q = ufl.TestFunctions(W)
@@ -140,12 +167,17 @@ class FluidSolver:
 
         h = ufl.CellDiameter(msh) / ku
         nu = mu / rho
+        self._recovery = None
+        grad_u = None
+        if stab.viscous_recovery:
+            self._recovery = _GradientRecovery(msh, u)
+            grad_u = self._recovery.G
 
         def residual(u_adv):
             tau = vans.stress(u, self.mu_c)
-            R_c = vans.continuity_residual(a, dalpha_dt, u)
             F = (vans.convection(self.rho_c, a, u, u_adv, v) + vans.viscous(model, a, tau, v)
-                 + vans.pressure(model, a, p, v) + vans.continuity(R_c, q))
+                 + vans.pressure(model, a, p, v)
+                 + vans.continuity(a, dalpha_dt, u, q, ufl.FacetNormal(msh)))
             if dudt is not None:
                 F += vans.inertia(self.rho_c, a, dudt, v)
             fb = vans.body_force(self.rho_c, a, source, g, v)
@@ -153,19 +185,21 @@ class FluidSolver:
                 F += fb
             if stab.supg or stab.pspg or stab.lsic:
                 tau_m = vans.tau_momentum(u_k, h, nu, self.inv_dt)
+                dxs = vans.stabilisation_measure(2 * ku + dx.geometry_degree(msh) - 1)
             if stab.supg or stab.pspg:
                 R_m = vans.momentum_residual(model, self.rho_c, self.mu_c, a, u, u_adv, p, dudt,
-                                             source, g)
+                                             source, g, grad_u)
                 if stab.supg:
-                    F += vans.supg(tau_m, u_adv, v, R_m)
+                    F += vans.supg(tau_m, u_adv, v, R_m, dxs)
                 if stab.pspg:
-                    F += vans.pspg(tau_m, self.rho_c, q, R_m)
+                    F += vans.pspg(tau_m, self.rho_c, q, R_m, dxs)
             if stab.lsic:
-                F += vans.lsic(vans.tau_continuity(tau_m, h, gdim), self.rho_c, v, R_c)
+                R_c = vans.continuity_residual(a, dalpha_dt, u)
+                F += vans.lsic(vans.tau_continuity(tau_m, h, gdim), self.rho_c, v, R_c, dxs)
             return F
 
         self.bc = BoundaryConditions(W, self.V, self.V_to_W, facet_tags, facet_names, boundaries,
-                                     model, self.rho_c, a, u, v)
+                                     model, self.rho_c, a, u, p, v)
         F = residual(u)
         if self.bc.natural is not None:
             F += self.bc.natural
@@ -180,6 +214,7 @@ class FluidSolver:
         self.J_form = dx.form(J)
         self._force_phi = fem.Function(W)
         self._force_form = None
+        self._force_tag = None
         self.u_out = self.p_out = None
         self._setup_snes()
         self.setup_s = time.perf_counter() - t0
@@ -274,6 +309,8 @@ class FluidSolver:
             x.copy(self.x)
         self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         self.w_k.x.array[:] = self.w.x.array
+        if self._recovery is not None:
+            self._recovery.update()
 
     def _assemble_F(self, snes, x, b):
         self._sync(x)
@@ -396,10 +433,19 @@ class FluidSolver:
         1984, CMAME 45:57; John 2004 for DFG)."""
         if boundary not in facet_names:
             raise FluidError(f"forces.boundary = {boundary!r}: the mesh has tags {sorted(facet_names)}")
-        if self._force_form is None:
-            self._force_form = dx.form(ufl.action(self._F_ufl, self._force_phi))
+        tag = facet_names[boundary]
+        if self._force_form is None or self._force_tag != tag:
+            R = ufl.action(self._F_ufl, self._force_phi)
+            # model A keeps α∇p unintegrated; add its boundary term so that R is the traction
+            uphi, _ = ufl.split(self._force_phi)
+            _, p = ufl.split(self.w)
+            ds = ufl.Measure("ds", domain=self.msh, subdomain_data=facet_tags)(tag)
+            extra = vans.outlet_pressure(self.params.model, self._alpha_form, p, uphi,
+                                         ufl.FacetNormal(self.msh), ds)
+            self._force_form = dx.form(R if extra is None else R + extra)
+            self._force_tag = tag
         fdim = self.msh.topology.dim - 1
-        facets = facet_tags.indices[facet_tags.values == facet_names[boundary]]
+        facets = facet_tags.indices[facet_tags.values == tag]
         self.w_k.x.array[:] = self.w.x.array
         out = np.zeros(self.gdim)
         for i in range(self.gdim):

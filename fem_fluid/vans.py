@@ -57,8 +57,19 @@ def viscous(model, alpha, tau, v):
 
 
 def pressure(model, alpha, p, v):
-    r""":math:`-\int p\,\nabla\cdot(\tilde\alpha v)`, from :math:`\tilde\alpha\nabla p` by parts."""
-    return -p * ufl.div(alpha_tilde(model, alpha) * v) * ufl.dx
+    r"""Model A: :math:`\int \alpha\nabla p\cdot v` (kept in strong form, so a discontinuous
+    (DG0) α needs no derivative; the outlet part of the by-parts boundary term is
+    :func:`outlet_pressure`).  Model B: :math:`-\int p\,\nabla\cdot v`."""
+    if model == "A":
+        return alpha * ufl.inner(ufl.grad(p), v) * ufl.dx
+    return -p * ufl.div(v) * ufl.dx
+
+
+def outlet_pressure(model, alpha, p, v, n, ds):
+    r"""Model A only: :math:`-\int_{\Gamma_{out}} \alpha\,p\,v\cdot n`, which with
+    :func:`pressure` makes :math:`-\int p\nabla\cdot(\alpha v)`, so that
+    :math:`\alpha(-pI+\tau)n` is the natural outlet condition as in model B (None for B)."""
+    return -alpha * p * ufl.dot(v, n) * ds if model == "A" else None
 
 
 def continuity_residual(alpha, dalpha_dt, u):
@@ -67,9 +78,14 @@ def continuity_residual(alpha, dalpha_dt, u):
     return r if dalpha_dt is None else dalpha_dt + r
 
 
-def continuity(R_c, q):
-    r""":math:`-\int q\, R_c`."""
-    return -q * R_c * ufl.dx
+def continuity(alpha, dalpha_dt, u, q, n):
+    r""":math:`-\int q(\partial_t\alpha + \nabla\cdot(\alpha u))`, integrated by parts to
+    :math:`\int \alpha u\cdot\nabla q - \oint \alpha (u\cdot n)\,q - \int q\,\partial_t\alpha`
+    so that a discontinuous (DG0) α is treated exactly (its jumps need no derivative)."""
+    F = alpha * ufl.inner(u, ufl.grad(q)) * ufl.dx - alpha * ufl.dot(u, n) * q * ufl.ds
+    if dalpha_dt is not None:
+        F -= q * dalpha_dt * ufl.dx
+    return F
 
 
 def body_force(rho, alpha, source, gravity, v):
@@ -82,13 +98,19 @@ def body_force(rho, alpha, source, gravity, v):
     return None if f is None else -ufl.inner(f, v) * ufl.dx
 
 
-def momentum_residual(model, rho, mu, alpha, u, u_adv, p, dudt, source, gravity):
+def momentum_residual(model, rho, mu, alpha, u, u_adv, p, dudt, source, gravity, grad_u=None):
     r"""Strong momentum residual :math:`R_m` (N/m³):
     :math:`\rho\alpha(\partial_t u + u_{adv}\cdot\nabla u) + \tilde\alpha\nabla p
-    - \tilde\alpha\nabla\cdot\tau - S - \alpha\rho g`.  The viscous part vanishes inside affine
-    P1 cells but is kept for P2 and for curved cells."""
+    - \tilde\alpha\nabla\cdot\tau - S - \alpha\rho g`.
+
+    Inside affine P1 cells :math:`\nabla\cdot\tau(u_h) = 0`, which makes PSPG inconsistent and
+    costs accuracy where viscosity matters (an artificial pressure boundary condition; Droux &
+    Hughes 1994, CMAME 113:173).  ``grad_u`` = a continuous recovery :math:`G \approx \nabla u_h`
+    restores the term as :math:`\nabla\cdot\mu(G + G^T)` (Jansen, Collis, Whiting & Shakib
+    1999, CMAME 174:153)."""
     at = alpha_tilde(model, alpha)
-    r = rho * alpha * ufl.grad(u) * u_adv + at * ufl.grad(p) - at * ufl.div(stress(u, mu))
+    tau = stress(u, mu) if grad_u is None else mu * (grad_u + grad_u.T)
+    r = rho * alpha * ufl.grad(u) * u_adv + at * ufl.grad(p) - at * ufl.div(tau)
     if dudt is not None:
         r = r + rho * alpha * dudt
     if source is not None:
@@ -109,19 +131,26 @@ def tau_continuity(tau_m, h, dim: int):
     return h**2 / (4.0 * dim * tau_m)
 
 
-def supg(tau_m, u_adv, v, R_m):
+def stabilisation_measure(degree: int):
+    """Quadrature for the stabilisation terms: exact for their polynomial part with τ taken as
+    cell-wise smooth (UFL would otherwise estimate τ = (...)^(-1/2) as a high-degree polynomial
+    and spend most of the assembly time on these terms)."""
+    return ufl.dx(metadata={"quadrature_degree": degree})
+
+
+def supg(tau_m, u_adv, v, R_m, dx_=ufl.dx):
     r""":math:`\int \tau_M (u_{adv}\cdot\nabla v)\cdot R_m`."""
-    return tau_m * ufl.inner(ufl.grad(v) * u_adv, R_m) * ufl.dx
+    return tau_m * ufl.inner(ufl.grad(v) * u_adv, R_m) * dx_
 
 
-def pspg(tau_m, rho, q, R_m):
+def pspg(tau_m, rho, q, R_m, dx_=ufl.dx):
     r""":math:`-\int (\tau_M/\rho)\,\nabla q\cdot R_m` (minus: continuity rows carry -q)."""
-    return -(tau_m / rho) * ufl.inner(ufl.grad(q), R_m) * ufl.dx
+    return -(tau_m / rho) * ufl.inner(ufl.grad(q), R_m) * dx_
 
 
-def lsic(tau_c, rho, v, R_c):
+def lsic(tau_c, rho, v, R_c, dx_=ufl.dx):
     r""":math:`\int \tau_C\,\rho\,(\nabla\cdot v)\,R_c`."""
-    return tau_c * rho * ufl.div(v) * R_c * ufl.dx
+    return tau_c * rho * ufl.div(v) * R_c * dx_
 
 
 def outlet_traction(model, alpha, p0, v, n, ds):

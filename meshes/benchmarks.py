@@ -143,3 +143,50 @@ def dfg_3d(comm, level: int = 0, order: int = 1, h_cylinder: float = 0.03,
 
 
 GENERATORS = {"dfg-2d": dfg_2d, "dfg-3d": dfg_3d}
+
+
+def box(comm, lower, upper, n, diagonal: str = "right") -> TaggedMesh:
+    """Structured simplex mesh of a rectangle (2D) or box (3D) with DOLFINx's own generator.
+
+    Facet tags ``xmin``, ``xmax``, ``ymin``, ``ymax`` (and ``zmin``, ``zmax``), cell tag ``fluid``.
+    ``n`` cells per direction (an int or one per direction); ``diagonal`` as in DOLFINx (2D only).
+    """
+    import dolfinx.mesh as dm
+
+    lower = np.asarray(lower, float)
+    upper = np.asarray(upper, float)
+    gdim = len(lower)
+    if gdim not in (2, 3) or len(upper) != gdim or not np.all(upper > lower):
+        raise MeshError(f"box: lower = {lower.tolist()}, upper = {upper.tolist()}: two points of "
+                        "the same dimension (2 or 3) with upper > lower in every coordinate")
+    nn = [int(n)] * gdim if np.isscalar(n) else [int(k) for k in n]
+    if len(nn) != gdim or min(nn) < 1:
+        raise MeshError(f"box: n = {n!r}: a positive integer, or one per direction")
+    if gdim == 2:
+        diag = {"right": dm.DiagonalType.right, "left": dm.DiagonalType.left,
+                "crossed": dm.DiagonalType.crossed}
+        if diagonal not in diag:
+            raise MeshError(f"box: diagonal = {diagonal!r}: one of {sorted(diag)}")
+        msh = dm.create_rectangle(comm, [lower, upper], nn, cell_type=dm.CellType.triangle,
+                                  diagonal=diag[diagonal])
+    else:
+        msh = dm.create_box(comm, [lower, upper], nn, cell_type=dm.CellType.tetrahedron)
+    tdim = msh.topology.dim
+    fdim = tdim - 1
+    names, idx, vals = {}, [], []
+    for axis in range(gdim):
+        for side, coord in (("min", lower[axis]), ("max", upper[axis])):
+            name = f"{'xyz'[axis]}{side}"
+            tag = len(names) + 1
+            names[name] = tag
+            f = dm.locate_entities_boundary(msh, fdim, lambda x, a=axis, c=coord: np.isclose(x[a], c))
+            f = np.setdiff1d(f, np.concatenate(idx) if idx else [])  # an edge facet joins one side
+            idx.append(f)
+            vals.append(np.full(len(f), tag, dtype=np.int32))
+    order = np.argsort(np.concatenate(idx))
+    facets = np.concatenate(idx)[order].astype(np.int32)
+    ft = dm.meshtags(msh, fdim, facets, np.concatenate(vals)[order])
+    n_cells = msh.topology.index_map(tdim).size_local + msh.topology.index_map(tdim).num_ghosts
+    cells = np.arange(n_cells, dtype=np.int32)
+    ct = dm.meshtags(msh, tdim, cells, np.ones(n_cells, dtype=np.int32))
+    return TaggedMesh(msh, ct, ft, {"fluid": 1}, names)
