@@ -52,6 +52,8 @@ class SolverOptions:
     ``preset``: ``direct`` (MUMPS LU), ``iterative`` (FGMRES + Schur-complement field split with
     algebraic multigrid on both blocks: hypre where PETSc has it, else GAMG), ``asm`` (GMRES +
     additive Schwarz with ILU sub-solves), ``auto`` (direct below ``direct_max_dofs`` dofs).
+    ``jacobian_lag`` > 1: rebuild the Jacobian and its factorisation only every that many Newton
+    iterations, counted across time steps (modified Newton: more, much cheaper iterations).
     ``petsc_options`` are set last under the prefix ``vansdem_fluid_`` and override everything.
     """
 

@@ -248,6 +248,10 @@ class FluidSolver:
             preset = "direct" if n <= so.direct_max_dofs else "iterative"
         self.preset = preset
         opts = {"snes_type": "newtonls", "snes_linesearch_type": "basic"}
+        if so.jacobian_lag > 1:  # modified Newton: keep Jacobian and factorisation across steps
+            opts.update(snes_lag_jacobian=so.jacobian_lag, snes_lag_jacobian_persists=True,
+                        snes_lag_preconditioner=so.jacobian_lag,
+                        snes_lag_preconditioner_persists=True)
         if preset == "direct":
             opts.update(ksp_type="preonly", pc_type="lu", pc_factor_mat_solver_type="mumps")
             if not petsc_has("lu", "mumps"):
@@ -282,8 +286,6 @@ class FluidSolver:
         snes.setFunction(self._assemble_F, self.b)
         snes.setJacobian(self._assemble_J, self.A)
         snes.setTolerances(rtol=so.rtol, atol=so.atol, max_it=so.max_it)
-        if so.jacobian_lag > 1:
-            snes.setLagJacobian(so.jacobian_lag)
         ksp = snes.getKSP()
         ksp.setOperators(self.A)
         if self._opts.get("pc_type") == "fieldsplit":

@@ -1,0 +1,23 @@
+"""Shared fixtures.  ``fem_fluid`` is imported first: on the 0.11 wheel MPI must be loaded before
+petsc4py."""
+
+import os
+import sys
+
+import fem_fluid  # noqa: F401  (import order)
+import pytest
+from fem_fluid import _dolfinx as dx
+
+sys.path.insert(0, os.path.dirname(__file__))  # tests/exact.py
+
+
+@pytest.fixture
+def comm():
+    return dx.MPI.COMM_WORLD
+
+
+@pytest.fixture
+def shared_tmp(tmp_path, comm):
+    """A temporary directory that every rank sees (rank 0's, broadcast)."""
+    path = comm.bcast(str(tmp_path) if comm.rank == 0 else None, root=0)
+    return path

@@ -1,0 +1,130 @@
+"""Boundary conditions by name: inlet profiles, ramps, slip walls, and errors for bad tags."""
+
+import numpy as np
+import pytest
+
+import fem_fluid as ff
+from fem_fluid import _dolfinx as dx
+from meshes.benchmarks import box, dfg_3d
+
+
+def inlet_values(tm, spec, name, t=0.0, element="P1-P1"):
+    specs = {k: ff.NoSlip() for k in tm.facet_names}
+    specs[name] = spec
+    outlet = "xmax"
+    specs[outlet] = ff.Outlet()
+    params = ff.FluidParams(density=1.0, viscosity=1.0, element=element, dt=0.1)
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, specs)
+    s.bc.update(t)
+    _, g, _, _ = s.bc._inlets[0]
+    X = g.function_space.tabulate_dof_coordinates()
+    return X, g.x.array.reshape(-1, tm.mesh.geometry.dim)
+
+
+def test_parabolic_inlet_peaks_at_the_centreline(comm):
+    tm = box(comm, [0.0, 0.0], [2.0, 0.41], [8, 10])
+    X, g = inlet_values(tm, ff.VelocityInlet(profile="parabolic", velocity=0.3), "xmin")
+    on = np.isclose(X[:, 0], 0.0)
+    expected = 4 * 0.3 * X[on, 1] * (0.41 - X[on, 1]) / 0.41**2
+    assert np.allclose(g[on, 0], expected, atol=1e-14) and np.allclose(g[on, 1], 0.0)
+
+
+def test_duct_inlet_is_the_dfg_3d_profile(comm):
+    """DFG 3D inflow: U(y, z) = 16 U_m y z (H - y)(H - z) / H^4."""
+    tm = dfg_3d(comm, level=0)
+    specs = {"inlet": ff.VelocityInlet(profile="parabolic", velocity=0.45), "walls": ff.NoSlip(),
+             "cylinder": ff.NoSlip(), "outlet": ff.Outlet()}
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names,
+                       ff.FluidParams(element="P1-P1", steady=True), specs)
+    s.bc.update(0.0)
+    _, g, _, _ = s.bc._inlets[0]
+    X = g.function_space.tabulate_dof_coordinates()
+    G = g.x.array.reshape(-1, 3)
+    on = np.isclose(X[:, 0], 0.0)
+    H = 0.41
+    y, z = X[on, 1], X[on, 2]
+    assert np.allclose(G[on, 0], 16 * 0.45 * y * z * (H - y) * (H - z) / H**4, atol=1e-12)
+
+
+def test_pipe_inlet_is_poiseuille(comm):
+    """A circular inlet (a pipe of radius 0.1 along x): u = U (1 - r²/R²)."""
+    from meshes.load import GmshSession, from_gmsh_model
+
+    with GmshSession(comm) as gmsh:
+        if comm.rank == 0:
+            gmsh.model.occ.addCylinder(0, 0, 0, 0.5, 0, 0, 0.1)
+            gmsh.model.occ.synchronize()
+            gmsh.option.setNumber("Mesh.MeshSizeMax", 0.05)
+            faces = gmsh.model.getBoundary([(3, 1)], oriented=False)
+            names = {}
+            for _, f in faces:
+                x = gmsh.model.occ.getCenterOfMass(2, f)[0]
+                names.setdefault("inlet" if np.isclose(x, 0) else
+                                 "outlet" if np.isclose(x, 0.5) else "wall", []).append(f)
+            for i, (k, v) in enumerate(names.items()):
+                gmsh.model.addPhysicalGroup(2, v, i + 1)
+                gmsh.model.setPhysicalName(2, i + 1, k)
+            gmsh.model.addPhysicalGroup(3, [1], 1)
+            gmsh.model.setPhysicalName(3, 1, "fluid")
+            gmsh.model.mesh.generate(3)
+        tm = from_gmsh_model(gmsh.model, comm, gdim=3)
+    specs = {"inlet": ff.VelocityInlet(profile="pipe", velocity=2.0), "wall": ff.NoSlip(),
+             "outlet": ff.Outlet()}
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names,
+                       ff.FluidParams(element="P1-P1", steady=True), specs)
+    s.bc.update(0.0)
+    _, g, _, _ = s.bc._inlets[0]
+    X = g.function_space.tabulate_dof_coordinates()
+    G = g.x.array.reshape(-1, 3)
+    on = np.isclose(X[:, 0], 0.0)
+    r2 = X[on, 1] ** 2 + X[on, 2] ** 2
+    R2 = comm.allreduce(r2.max() if len(r2) else 0.0, op=dx.MPI.MAX)
+    assert np.allclose(G[on, 0], 2.0 * (1 - r2 / R2), atol=1e-12)
+    assert R2 == pytest.approx(0.01, rel=1e-6)
+
+
+@pytest.mark.parametrize("kind, t, factor", [("cosine", 0.25, 0.5 * (1 - np.cos(np.pi * 0.5))),
+                                             ("linear", 0.25, 0.5), ("cosine", 0.7, 1.0)])
+def test_inlet_ramp(comm, kind, t, factor):
+    tm = box(comm, [0.0, 0.0], [1.0, 1.0], 4)
+    spec = ff.VelocityInlet(velocity=2.0, ramp_time=0.5, ramp=kind)
+    X, g = inlet_values(tm, spec, "xmin", t=t)
+    on = np.isclose(X[:, 0], 0.0) & (X[:, 1] > 0) & (X[:, 1] < 1)  # corners belong to walls
+    assert np.allclose(g[on, 0], 2.0 * factor)
+
+
+def test_inlet_direction_defaults_to_the_inward_normal(comm):
+    tm = box(comm, [0.0, 0.0], [1.0, 1.0], 4)
+    X, g = inlet_values(tm, ff.VelocityInlet(velocity=1.0), "ymax")
+    on = np.isclose(X[:, 1], 1.0) & (X[:, 0] > 0) & (X[:, 0] < 1)
+    assert np.allclose(g[on, 1], -1.0) and np.allclose(g[on, 0], 0.0)
+
+
+def test_unassigned_and_unknown_tags_are_errors(comm):
+    tm = box(comm, [0.0, 0.0], [1.0, 1.0], 4)
+    params = ff.FluidParams(steady=True)
+    with pytest.raises(ff.FluidError, match="ymax"):
+        ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params,
+                       {"xmin": ff.VelocityInlet(), "xmax": ff.Outlet(), "ymin": ff.NoSlip()})
+    with pytest.raises(ff.FluidError, match="top"):
+        ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params,
+                       {"xmin": ff.VelocityInlet(), "xmax": ff.Outlet(), "ymin": ff.NoSlip(),
+                        "ymax": ff.NoSlip(), "top": ff.NoSlip()})
+
+
+def test_slip_on_a_curved_boundary_is_refused_with_a_reason(comm):
+    from meshes.benchmarks import dfg_2d
+
+    tm = dfg_2d(comm, level=0, order=1)
+    specs = {"inlet": ff.VelocityInlet(), "walls": ff.NoSlip(), "cylinder": ff.Slip(),
+             "outlet": ff.Outlet()}
+    with pytest.raises(ff.FluidError, match="cylinder.*coordinate axis"):
+        ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, ff.FluidParams(steady=True), specs)
+
+
+@pytest.mark.parametrize("kwargs, key", [({"viscosity": -1.0}, "viscosity"), ({"dt": 0.0}, "dt"),
+                                         ({"density": float("nan")}, "density"),
+                                         ({"model": "C"}, "model")])
+def test_bad_parameters_name_the_field(kwargs, key):
+    with pytest.raises(ff.FluidError, match=key):
+        ff.FluidParams(**kwargs)

@@ -1,0 +1,57 @@
+"""Kovasznay flow (2D, steady, Re = 40): observed L2 orders of velocity and pressure.
+
+Expected: velocity O(h^2) for stabilised P1-P1 and O(h^3) for Taylor-Hood P2-P1; pressure
+O(h^2) for both in L2 (P1 pressure).  Tolerance: the observed order on the finest pair within
+0.25 of the expected one (pre-asymptotic meshes, 3 levels), and monotone error decrease.
+"""
+
+import numpy as np
+import pytest
+import ufl
+from exact import kovasznay, l2_errors, rates
+
+import fem_fluid as ff
+from meshes.benchmarks import box
+
+RE = 40.0
+
+
+def solve_kovasznay(comm, element, n, stabilisation=None):
+    tm = box(comm, [-0.5, -0.5], [1.0, 1.5], [n, n * 4 // 3])
+    params = ff.FluidParams(density=1.0, viscosity=1.0 / RE, element=element, steady=True,
+                            stabilisation=stabilisation or ff.Stabilisation())
+    inlet = ff.VelocityInlet(profile="function", function_kind="ufl",
+                             function=lambda x, t: kovasznay(x, RE)[0])
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params,
+                       {name: inlet for name in tm.facet_names})
+    s.solve_steady()
+    ue, pe = kovasznay(ufl.SpatialCoordinate(tm.mesh), RE)
+    return s, l2_errors(s, ue, pe)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("element, levels, order_u", [("P1-P1", (16, 32, 64), 2.0),
+                                                      ("P2-P1", (8, 16, 32), 3.0)])
+def test_kovasznay_l2_orders(comm, element, levels, order_u):
+    errs = np.array([solve_kovasznay(comm, element, n)[1] for n in levels])
+    ru, rp = rates(errs[:, 0]), rates(errs[:, 1])
+    if comm.rank == 0:
+        print(f"\nKovasznay {element}: eu {errs[:, 0]}, rates {ru}; ep {errs[:, 1]}, rates {rp}")
+    assert np.all(np.diff(errs[:, 0]) < 0) and np.all(np.diff(errs[:, 1]) < 0)
+    assert abs(ru[-1] - order_u) < 0.25
+    assert abs(rp[-1] - 2.0) < 0.35
+
+
+def test_unstabilised_p1p1_fails_where_stabilised_works(comm):
+    """Equal-order P1-P1 violates the inf-sup condition: without PSPG the saddle-point matrix
+    is singular (LU breaks down) or, if a factorisation gets through, the pressure is
+    oscillatory garbage; with stabilisation the same mesh gives a 1e-2-accurate pressure."""
+    _, (eu, ep) = solve_kovasznay(comm, "P1-P1", 16)
+    assert ep < 0.1
+    off = ff.Stabilisation(supg=False, pspg=False, lsic=False)
+    try:
+        _, (eu0, ep0) = solve_kovasznay(comm, "P1-P1", 16, off)
+    except ff.FluidError as e:
+        assert "DIVERGED" in str(e)
+    else:
+        assert ep0 > 100 * ep

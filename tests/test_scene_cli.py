@@ -1,0 +1,87 @@
+"""Scenes and the command line: validated input, exit code 2 with a message that names the key,
+and an end-to-end run of the default scene at a coarse level."""
+
+import json
+import os
+
+import pytest
+
+from coupling import cli
+from coupling.scene import SceneError, load_scene
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DFG = os.path.join(ROOT, "scenes", "dfg_2d1.toml")
+
+
+def scene_text(**replace):
+    text = open(DFG).read()
+    for old, new in replace.items():
+        assert old.replace("_", " ") in text or old in text
+        text = text.replace(old, new)
+    return text
+
+
+def write(tmp, text, name="s.toml"):
+    path = os.path.join(tmp, name)
+    if not os.path.exists(path) or open(path).read() != text:
+        with open(path, "w") as f:
+            f.write(text)
+    return path
+
+
+def test_every_committed_scene_validates():
+    for f in sorted(os.listdir(os.path.join(ROOT, "scenes"))):
+        if f.endswith(".toml"):
+            load_scene(os.path.join(ROOT, "scenes", f))
+
+
+@pytest.mark.parametrize("old, new, words", [
+    ("viscosity = 1.0e-3", "viscosity = -1.0", ["fluid.viscosity", "-1.0", "> 0"]),
+    ("viscosity = 1.0e-3", "viscosity = \"thin\"", ["fluid.viscosity", "thin", "a number"]),
+    ("viscosity = 1.0e-3", "viscosity = 1.0e-3\nviscosty = 2", ["fluid.viscosty", "unknown key"]),
+    ("steady = true", "steady = false\ndt = 0.0", ["fluid.dt", "> 0"]),
+    ("element = \"P2-P1\"", "element = \"P3\"", ["fluid.element", "P3", "P1-P1"]),
+    ("profile = \"parabolic\"", "profile = \"wavy\"", ["fluid.boundaries.inlet.profile", "wavy"]),
+    ("type = \"outlet\"", "type = \"exit\"", ["fluid.boundaries.outlet.type", "exit"]),
+    ("level = 2", "level = 42", ["mesh.level", "42"]),
+    ("[fluid.solver]\npreset = \"direct\"", "[fluid.solver]\npreset = \"magic\"",
+     ["fluid.solver.preset", "magic"]),
+])
+def test_bad_scene_values_are_named(tmp_path, old, new, words):
+    path = write(str(tmp_path), scene_text(**{old: new}))
+    with pytest.raises(SceneError) as e:
+        load_scene(path)
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path, capsys):
+    path = write(str(tmp_path), scene_text(**{"viscosity = 1.0e-3": "viscosity = -1.0"}))
+    assert cli.main(["run", path, "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "fluid.viscosity = -1.0" in err and "Traceback" not in err
+
+
+def test_boundary_tag_the_mesh_lacks_is_named(tmp_path, capsys):
+    text = scene_text(**{"[fluid.boundaries.walls]": "[fluid.boundaries.sides]"})
+    path = write(str(tmp_path), text)
+    assert cli.main(["run", path, "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "fluid.boundaries.sides" in err and "walls" in err
+
+
+def test_missing_scene_file_is_a_scene_error(tmp_path, capsys):
+    assert cli.main(["run", str(tmp_path / "nope.toml")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+@pytest.mark.mpi
+def test_default_scene_runs_end_to_end_at_level0(shared_tmp, comm):
+    path = write(shared_tmp, scene_text(**{"level = 2": "level = 0"}), name=f"l0_{comm.size}.toml")
+    out = os.path.join(shared_tmp, f"out{comm.size}")
+    assert cli.main(["run", path, "-o", out]) == 0
+    comm.barrier()
+    summary = json.load(open(os.path.join(out, "summary.json")))
+    assert abs(summary["cD"] / 5.57953523384 - 1) < 1e-3  # level 0: -5.7e-4 measured
+    assert summary["ranks"] == comm.size and summary["newton_iterations"] >= 1
+    assert os.path.exists(summary["fields"]) and os.path.exists(summary["history"])
