@@ -49,9 +49,13 @@ class Stabilisation:
 class SolverOptions:
     """Nonlinear and linear solver settings.
 
-    ``preset``: ``direct`` (MUMPS LU), ``iterative`` (FGMRES + Schur-complement field split with
-    algebraic multigrid on both blocks: hypre where PETSc has it, else GAMG), ``asm`` (GMRES +
-    additive Schwarz with ILU sub-solves), ``auto`` (direct below ``direct_max_dofs`` dofs).
+    ``preset``: ``direct`` (MUMPS LU), ``iterative`` (FGMRES + block upper-triangular Schur
+    field split, one AMG cycle per block: hypre where PETSc has it, else GAMG; verified for
+    P1-P1; for Taylor-Hood its selfp Schur approximation can stagnate once convection enters the
+    Newton Jacobian, so use ``direct`` there), ``asm`` (GMRES +
+    additive Schwarz with ILU sub-solves; for P1-P1 only, ILU breaks down on the zero pressure
+    block of Taylor-Hood), ``auto`` (direct up to ``direct_max_dofs`` dofs in 2D and a quarter
+    of that in 3D, iterative above).
     ``jacobian_lag`` > 1: rebuild the Jacobian and its factorisation only every that many Newton
     iterations, counted across time steps (modified Newton: more, much cheaper iterations).
     ``petsc_options`` are set last under the prefix ``vansdem_fluid_`` and override everything.

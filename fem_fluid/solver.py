@@ -5,12 +5,14 @@ One monolithic mixed space (velocity, pressure) keeps assembly identical on ever
 version.  Each time step (or the steady problem) is one SNES solve: Newton by default (the
 stabilisation parameters are frozen at the current iterate, so the Jacobian omits only their
 derivative), or Picard (convecting velocity frozen).  Every option can be overridden under the
-prefix ``vansdem_fluid_``.  A diverged solve raises :class:`FluidError` with PETSc's reason.
+prefix ``vansdem_fluid_`` (``vansdem_fluidN_`` for the N-th further solver in a process).
+A diverged solve raises :class:`FluidError` with PETSc's reason.
 """
 
 from __future__ import annotations
 
 import functools
+import itertools
 import time
 from dataclasses import dataclass, field
 
@@ -101,6 +103,8 @@ class FluidSolver:
             a Function (P1 or DG0; the caller updates it before each step), or a UFL expression.
         source: momentum source S (N/m³): None, a vector Function, or a UFL vector expression.
     """
+
+    _instances = itertools.count()
 
     def __init__(self, msh, facet_tags, facet_names: dict[str, int], params: FluidParams,
                  boundaries: dict[str, BoundarySpec], alpha=None, source=None):
@@ -244,8 +248,9 @@ class FluidSolver:
         so = self.params.solver
         n = self.W.dofmap.index_map.size_global * self.W.dofmap.index_map_bs
         preset = so.preset
-        if preset == "auto":
-            preset = "direct" if n <= so.direct_max_dofs else "iterative"
+        if preset == "auto":  # 3D factorisations fill far more: a quarter of the 2D limit
+            limit = so.direct_max_dofs if self.gdim == 2 else so.direct_max_dofs // 4
+            preset = "direct" if n <= limit else "iterative"
         self.preset = preset
         opts = {"snes_type": "newtonls", "snes_linesearch_type": "basic"}
         if so.jacobian_lag > 1:  # modified Newton: keep Jacobian and factorisation across steps
@@ -259,15 +264,14 @@ class FluidSolver:
         elif preset == "asm":
             opts.update(ksp_type="gmres", ksp_gmres_restart=200, ksp_rtol=1e-8, pc_type="asm",
                         pc_asm_overlap=1, sub_pc_type="ilu", sub_pc_factor_levels=1)
-        else:  # iterative: Schur-complement field split, AMG on both blocks
+        else:  # iterative: block upper-triangular Schur preconditioner, one AMG cycle per block
             amg = "hypre" if petsc_has("hypre") else "gamg"
-            opts.update(ksp_type="fgmres", ksp_gmres_restart=200, ksp_rtol=1e-8,
-                        ksp_max_it=2000, pc_type="fieldsplit", pc_fieldsplit_type="schur",
-                        pc_fieldsplit_schur_fact_type="full",
+            opts.update(ksp_type="fgmres", ksp_gmres_restart=200, ksp_rtol=1e-6,
+                        ksp_max_it=1000, pc_type="fieldsplit", pc_fieldsplit_type="schur",
+                        pc_fieldsplit_schur_fact_type="upper",
                         pc_fieldsplit_schur_precondition="selfp",
-                        fieldsplit_u_ksp_type="gmres", fieldsplit_u_ksp_rtol=1e-2,
-                        fieldsplit_u_pc_type=amg, fieldsplit_p_ksp_type="preonly",
-                        fieldsplit_p_pc_type=amg)
+                        fieldsplit_u_ksp_type="preonly", fieldsplit_u_pc_type=amg,
+                        fieldsplit_p_ksp_type="preonly", fieldsplit_p_pc_type=amg)
         opts.update(so.petsc_options)
         return opts
 
@@ -277,7 +281,11 @@ class FluidSolver:
         self.b = dx.create_vector(self.F_form)
         self.x = dx.petsc_vec(self.w)
         snes = PETSc.SNES().create(self.comm)
-        prefix = "vansdem_fluid_"
+        # The options stay in the database while this solver lives: field-split sub-solvers read
+        # theirs only at the first solve.  A unique prefix per solver keeps them apart.
+        n = next(FluidSolver._instances)
+        prefix = "vansdem_fluid_" if n == 0 else f"vansdem_fluid{n}_"
+        self.options_prefix = prefix
         snes.setOptionsPrefix(prefix)
         opts = PETSc.Options()
         self._opts = self._petsc_options()
@@ -294,9 +302,15 @@ class FluidSolver:
             pc.setFieldSplitIS(("u", self._index_set(self.V_to_W)), ("p", self._index_set(self.Q_to_W)))
         snes.setFromOptions()
         ksp.setFromOptions()
-        for k in self._opts:
-            del opts[prefix + k]
         self.snes = snes
+
+    def __del__(self):
+        try:
+            opts = PETSc.Options()
+            for k in self._opts:
+                del opts[self.options_prefix + k]
+        except Exception:  # interpreter shutdown or a failed constructor
+            pass
 
     def _index_set(self, sub_to_W):
         im = self.W.dofmap.index_map
@@ -344,7 +358,7 @@ class FluidSolver:
                 f"{_reason_name(PETSc.SNES.ConvergedReason, reason)} after {its} iterations "
                 f"(|F| = {self.snes.getFunctionNorm():.3e}); last KSP "
                 f"{_reason_name(PETSc.KSP.ConvergedReason, kreason)} "
-                f"(preset '{self.preset}', options prefix vansdem_fluid_)")
+                f"(preset '{self.preset}', options prefix {self.options_prefix})")
         self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         if not np.all(np.isfinite(self.w.x.array)):
             raise FluidError(f"fluid solve at t = {self.t:.6g} produced NaN/Inf")

@@ -80,3 +80,35 @@ def test_dfg_2d2_sheds_vortices_at_the_reference_strouhal_number(comm):
     assert St is not None and abs(St / 0.30 - 1) < 0.02
     assert 3.0 < cd[late].max() < 3.4 and 0.7 < cl[late].max() < 1.1
     assert np.all(np.isfinite(s.w.x.array))
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("dim, presets", [(2, ("iterative", "asm")), (3, ("iterative",))])
+def test_krylov_presets_reproduce_the_direct_solution(comm, dim, presets):
+    """P1-P1: the Krylov presets (field-split Schur + AMG; ASM/ILU) converge to the direct
+    solution, in 2D and 3D, serially and on 2 ranks."""
+    from meshes.benchmarks import dfg_3d
+
+    tm = dfg_2d(comm, level=0, order=1) if dim == 2 else dfg_3d(comm, level=0)
+    bcs = dict(BCS, inlet=ff.VelocityInlet(profile="parabolic", velocity=0.3 if dim == 2 else 0.45))
+    cd = {}
+    for preset in ("direct",) + presets:
+        params = ff.FluidParams(density=1.0, viscosity=1e-3, element="P1-P1", steady=True,
+                                solver=ff.SolverOptions(preset=preset))
+        s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, bcs)
+        s.solve_steady()
+        assert s.preset == preset
+        cd[preset] = s.force("cylinder", tm.facet_tags, tm.facet_names)[0]
+    for p in presets:
+        assert cd[p] == pytest.approx(cd["direct"], rel=1e-7)
+
+
+def test_scene_petsc_options_reach_petsc_and_divergence_is_reported(comm):
+    """A PETSc option from the scene overrides the preset (here: one Newton step allowed), and
+    the resulting non-convergence raises with PETSc's reason."""
+    tm = dfg_2d(comm, level=0, order=2)
+    params = ff.FluidParams(density=1.0, viscosity=1e-3, element="P2-P1", steady=True,
+                            solver=ff.SolverOptions(petsc_options={"snes_max_it": 1}))
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, BCS)
+    with pytest.raises(ff.FluidError, match="DIVERGED_MAX_IT after 1 iterations"):
+        s.solve_steady()
