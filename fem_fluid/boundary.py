@@ -19,6 +19,7 @@ from .errors import FluidError, require
 
 PROFILES = ("uniform", "parabolic", "pipe", "function")
 RAMPS = ("cosine", "linear")
+OUTLET_CONDITIONS = ("do-nothing", "traction")
 
 
 @dataclass(frozen=True)
@@ -78,16 +79,23 @@ class Slip:
 
 @dataclass(frozen=True)
 class Outlet:
-    """Natural outflow: traction ``(-pI + tau) n = -pressure n`` (``pressure = 0``: traction-free),
-    with backflow stabilisation of weight ``backflow`` (0 switches it off, 1/2 is the least that
-    keeps the energy estimate)."""
+    """Natural outflow at pressure ``pressure`` (Pa; 0 for a free outlet).
+
+    ``condition = "do-nothing"`` (default): ``(-pI + mu grad u) n = -pressure n``, which fully
+    developed flow satisfies (the DFG benchmark's outflow); ``"traction"``: the full stress,
+    ``(-pI + tau) n = -pressure n``.  Backflow stabilisation of weight ``backflow`` where fluid
+    enters (0 switches it off, 1/2 is the least that keeps the energy estimate).
+    """
 
     pressure: float = 0.0
     backflow: float = 0.5
+    condition: str = "do-nothing"
 
     def __post_init__(self):
         require(math.isfinite(self.pressure), "pressure", self.pressure, "must be finite (Pa)")
         require(0 <= self.backflow <= 10, "backflow", self.backflow, "must be in [0, 10]")
+        require(self.condition in OUTLET_CONDITIONS, "condition", self.condition,
+                f"one of {OUTLET_CONDITIONS}")
 
 
 BoundarySpec = VelocityInlet | NoSlip | Slip | Outlet
@@ -142,7 +150,7 @@ class BoundaryConditions:
     """Dirichlet BCs and natural boundary terms of the mixed space ``W`` for named specs."""
 
     def __init__(self, W, V, V_to_W, facet_tags, tag_names: dict[str, int],
-                 specs: dict[str, BoundarySpec], model: str, rho, alpha, u, p, v):
+                 specs: dict[str, BoundarySpec], model: str, rho, mu, alpha, u, p, v):
         msh = W.mesh
         self.msh = msh
         fdim = msh.topology.dim - 1
@@ -174,6 +182,9 @@ class BoundaryConditions:
                 self.outlets.append(name)
                 p0 = dx.dolfinx.fem.Constant(msh, dx.ScalarType(spec.pressure))
                 term = vans.outlet_pressure(model, alpha, p, v, n, ds(tag))
+                if spec.condition == "do-nothing":
+                    dn = vans.do_nothing(model, alpha, mu, u, v, n, ds(tag))
+                    term = dn if term is None else term + dn
                 if spec.pressure != 0.0:
                     tr = vans.outlet_traction(model, alpha, p0, v, n, ds(tag))
                     term = tr if term is None else term + tr

@@ -203,7 +203,7 @@ class FluidSolver:
             return F
 
         self.bc = BoundaryConditions(W, self.V, self.V_to_W, facet_tags, facet_names, boundaries,
-                                     model, self.rho_c, a, u, p, v)
+                                     model, self.rho_c, self.mu_c, a, u, p, v)
         F = residual(u)
         if self.bc.natural is not None:
             F += self.bc.natural

@@ -158,6 +158,15 @@ def outlet_traction(model, alpha, p0, v, n, ds):
     return alpha_tilde(model, alpha) * p0 * ufl.dot(v, n) * ds
 
 
+def do_nothing(model, alpha, mu, u, v, n, ds):
+    r""":math:`-\int \tilde\alpha\,\mu (\nabla u^T n)\cdot v`: turns the natural condition of the
+    stress form, :math:`(-pI + \mu(\nabla u + \nabla u^T))n = -p_0 n`, into the "do-nothing"
+    condition :math:`(-pI + \mu\nabla u)n = -p_0 n` (Heywood, Rannacher & Turek 1996, Int. J.
+    Numer. Meth. Fluids 22:325), which fully developed flow satisfies and which defines the DFG
+    benchmark outflow."""
+    return -alpha_tilde(model, alpha) * mu * ufl.dot(ufl.grad(u).T * n, v) * ds
+
+
 def backflow(beta, rho, alpha, u, v, n, ds):
     r""":math:`-\beta\rho\int \alpha\,\min(u\cdot n, 0)\,u\cdot v`: directional do-nothing
     stabilisation of outlets with inflow (Bazilevs et al. 2009, CMAME 198:3534; Moghadam et al.

@@ -63,6 +63,33 @@ def _name(gmsh, dim: int, tags, name: str, tag: int):
     gmsh.model.setPhysicalName(dim, tag, name)
 
 
+def _tag_channel_and_mesh(gmsh, dim: int, L: float, h_near: float, h_far: float, order: int,
+                          write: str):
+    """Name the DFG channel's boundaries by position (inlet x = 0, outlet x = L, walls on the
+    channel sides, the rest is the cylinder), refine towards the cylinder, mesh, optionally write."""
+    cells = gmsh.model.getEntities(dim)
+    groups = {"inlet": [], "outlet": [], "walls": [], "cylinder": []}
+    for d, e in gmsh.model.getBoundary(cells, oriented=False):
+        c = gmsh.model.occ.getCenterOfMass(d, e)
+        if np.isclose(c[0], 0.0):
+            groups["inlet"].append(e)
+        elif np.isclose(c[0], L):
+            groups["outlet"].append(e)
+        elif any(np.isclose(c[k], v) for k in range(1, dim) for v in (0.0, H)):
+            groups["walls"].append(e)
+        else:
+            groups["cylinder"].append(e)
+    _name(gmsh, dim, [t for _, t in cells], "fluid", 1)
+    for i, (name, tags) in enumerate(groups.items()):
+        _name(gmsh, dim - 1, tags, name, i + 1)
+    _size_field(gmsh, [(dim - 1, e) for e in groups["cylinder"]], h_near, h_far, 0.4)
+    gmsh.model.mesh.generate(dim)
+    if order == 2:
+        gmsh.model.mesh.setOrder(2)
+    if write:
+        gmsh.write(write)
+
+
 def dfg_2d(comm, level: int = 0, order: int = 2, h_cylinder: float = 0.016,
            h_far: float = 0.05, write: str = "") -> TaggedMesh:
     """DFG 2D channel with cylinder; facet tags ``inlet``, ``outlet``, ``walls``, ``cylinder``,
@@ -78,27 +105,7 @@ def dfg_2d(comm, level: int = 0, order: int = 2, h_cylinder: float = 0.016,
             disk = occ.addDisk(0.2, 0.2, 0.0, D / 2, D / 2)
             occ.cut([(2, rect)], [(2, disk)])
             occ.synchronize()
-            surf = gmsh.model.getEntities(2)
-            groups = {"inlet": [], "outlet": [], "walls": [], "cylinder": []}
-            for dim, c in gmsh.model.getBoundary(surf, oriented=False):
-                x, y, _ = gmsh.model.occ.getCenterOfMass(dim, c)
-                if np.isclose(x, 0.0):
-                    groups["inlet"].append(c)
-                elif np.isclose(x, L):
-                    groups["outlet"].append(c)
-                elif np.isclose(y, 0.0) or np.isclose(y, H):
-                    groups["walls"].append(c)
-                else:
-                    groups["cylinder"].append(c)
-            _name(gmsh, 2, [t for _, t in surf], "fluid", 1)
-            for i, (name, tags) in enumerate(groups.items()):
-                _name(gmsh, 1, tags, name, i + 1)
-            _size_field(gmsh, [(1, c) for c in groups["cylinder"]], h_cylinder * s, h_far * s, 0.4)
-            gmsh.model.mesh.generate(2)
-            if order == 2:
-                gmsh.model.mesh.setOrder(2)
-            if write:
-                gmsh.write(write)
+            _tag_channel_and_mesh(gmsh, 2, L, h_cylinder * s, h_far * s, order, write)
         return from_gmsh_model(gmsh.model, comm, gdim=2)
 
 
@@ -118,27 +125,7 @@ def dfg_3d(comm, level: int = 0, order: int = 1, h_cylinder: float = 0.03,
             cyl = occ.addCylinder(0.5, 0.2, 0.0, 0.0, 0.0, H, D / 2)
             occ.cut([(3, box)], [(3, cyl)])
             occ.synchronize()
-            vol = gmsh.model.getEntities(3)
-            groups = {"inlet": [], "outlet": [], "walls": [], "cylinder": []}
-            for dim, f in gmsh.model.getBoundary(vol, oriented=False):
-                x, y, z = gmsh.model.occ.getCenterOfMass(dim, f)
-                if np.isclose(x, 0.0):
-                    groups["inlet"].append(f)
-                elif np.isclose(x, L):
-                    groups["outlet"].append(f)
-                elif any(np.isclose(c, v) for c in (y, z) for v in (0.0, H)):
-                    groups["walls"].append(f)
-                else:
-                    groups["cylinder"].append(f)
-            _name(gmsh, 3, [t for _, t in vol], "fluid", 1)
-            for i, (name, tags) in enumerate(groups.items()):
-                _name(gmsh, 2, tags, name, i + 1)
-            _size_field(gmsh, [(2, f) for f in groups["cylinder"]], h_cylinder * s, h_far * s, 0.4)
-            gmsh.model.mesh.generate(3)
-            if order == 2:
-                gmsh.model.mesh.setOrder(2)
-            if write:
-                gmsh.write(write)
+            _tag_channel_and_mesh(gmsh, 3, L, h_cylinder * s, h_far * s, order, write)
         return from_gmsh_model(gmsh.model, comm, gdim=3)
 
 

@@ -8,17 +8,22 @@ from fem_fluid import _dolfinx as dx
 from meshes.benchmarks import box, dfg_3d
 
 
-def inlet_values(tm, spec, name, t=0.0, element="P1-P1"):
-    specs = {k: ff.NoSlip() for k in tm.facet_names}
-    specs[name] = spec
-    outlet = "xmax"
-    specs[outlet] = ff.Outlet()
-    params = ff.FluidParams(density=1.0, viscosity=1.0, element=element, dt=0.1)
+def inlet_field(tm, specs, t=0.0):
+    """Dof coordinates and values of the (first) inlet's Dirichlet function at time t."""
+    params = ff.FluidParams(density=1.0, viscosity=1.0, element="P1-P1", dt=0.1)
     s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, specs)
     s.bc.update(t)
     _, g, _, _ = s.bc._inlets[0]
     X = g.function_space.tabulate_dof_coordinates()
     return X, g.x.array.reshape(-1, tm.mesh.geometry.dim)
+
+
+def inlet_values(tm, spec, name, t=0.0):
+    """The inlet ``name`` of a box, other sides walls, outlet at xmax."""
+    specs = {k: ff.NoSlip() for k in tm.facet_names}
+    specs[name] = spec
+    specs["xmax"] = ff.Outlet()
+    return inlet_field(tm, specs, t)
 
 
 def test_parabolic_inlet_peaks_at_the_centreline(comm):
@@ -34,12 +39,7 @@ def test_duct_inlet_is_the_dfg_3d_profile(comm):
     tm = dfg_3d(comm, level=0)
     specs = {"inlet": ff.VelocityInlet(profile="parabolic", velocity=0.45), "walls": ff.NoSlip(),
              "cylinder": ff.NoSlip(), "outlet": ff.Outlet()}
-    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names,
-                       ff.FluidParams(element="P1-P1", steady=True), specs)
-    s.bc.update(0.0)
-    _, g, _, _ = s.bc._inlets[0]
-    X = g.function_space.tabulate_dof_coordinates()
-    G = g.x.array.reshape(-1, 3)
+    X, G = inlet_field(tm, specs)
     on = np.isclose(X[:, 0], 0.0)
     H = 0.41
     y, z = X[on, 1], X[on, 2]
@@ -70,12 +70,7 @@ def test_pipe_inlet_is_poiseuille(comm):
         tm = from_gmsh_model(gmsh.model, comm, gdim=3)
     specs = {"inlet": ff.VelocityInlet(profile="pipe", velocity=2.0), "wall": ff.NoSlip(),
              "outlet": ff.Outlet()}
-    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names,
-                       ff.FluidParams(element="P1-P1", steady=True), specs)
-    s.bc.update(0.0)
-    _, g, _, _ = s.bc._inlets[0]
-    X = g.function_space.tabulate_dof_coordinates()
-    G = g.x.array.reshape(-1, 3)
+    X, G = inlet_field(tm, specs)
     on = np.isclose(X[:, 0], 0.0)
     r2 = X[on, 1] ** 2 + X[on, 2] ** 2
     R2 = comm.allreduce(r2.max() if len(r2) else 0.0, op=dx.MPI.MAX)
@@ -128,3 +123,35 @@ def test_slip_on_a_curved_boundary_is_refused_with_a_reason(comm):
 def test_bad_parameters_name_the_field(kwargs, key):
     with pytest.raises(ff.FluidError, match=key):
         ff.FluidParams(**kwargs)
+
+
+def poiseuille(comm, inflow_backflow):
+    """Pressure-driven channel [0,1]x[0,H]: pressure-outlet p = 1 at x = 0 and p = 0 at x = 1,
+    no-slip walls.  Exact: u = Δp y (H - y) / (2 μ L), linear p; P2-P1 represents both."""
+    tm = box(comm, [0.0, 0.0], [1.0, 0.5], [6, 4])
+    specs = {"xmin": ff.Outlet(pressure=1.0, backflow=inflow_backflow), "xmax": ff.Outlet(),
+             "ymin": ff.NoSlip(), "ymax": ff.NoSlip()}
+    params = ff.FluidParams(density=1.0, viscosity=0.05, element="P2-P1", steady=True)
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, specs)
+    s.solve_steady()
+    u = s.velocity()
+    X = u.function_space.tabulate_dof_coordinates()
+    return X, u.x.array.reshape(-1, 2)
+
+
+def test_pressure_outlets_drive_exact_poiseuille_flow(comm):
+    X, U = poiseuille(comm, inflow_backflow=0.0)
+    y = X[:, 1]
+    assert np.allclose(U[:, 0], 1.0 * y * (0.5 - y) / (2 * 0.05 * 1.0), atol=1e-10)
+    assert np.allclose(U[:, 1], 0.0, atol=1e-10)
+
+
+def test_backflow_stabilisation_acts_only_where_flow_enters(comm):
+    """At the pressure boundary where the fluid enters (u·n < 0) the backflow term resists the
+    inflow, so the flow rate falls; at the exit (u·n > 0) it is inactive (the exact profile above
+    already had backflow on at x = 1)."""
+    X, U0 = poiseuille(comm, inflow_backflow=0.0)
+    _, U1 = poiseuille(comm, inflow_backflow=1.0)
+    q0 = comm.allreduce(float(U0[:, 0].sum()), op=dx.MPI.SUM)
+    q1 = comm.allreduce(float(U1[:, 0].sum()), op=dx.MPI.SUM)
+    assert q1 < 0.99 * q0

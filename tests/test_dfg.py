@@ -112,3 +112,16 @@ def test_scene_petsc_options_reach_petsc_and_divergence_is_reported(comm):
     s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, BCS)
     with pytest.raises(ff.FluidError, match="DIVERGED_MAX_IT after 1 iterations"):
         s.solve_steady()
+
+
+def test_picard_converges_to_the_newton_solution(comm):
+    tm = dfg_2d(comm, level=0, order=2)
+    cd, its = {}, {}
+    for nl in ("newton", "picard"):
+        params = ff.FluidParams(density=1.0, viscosity=1e-3, element="P2-P1", steady=True,
+                                solver=ff.SolverOptions(nonlinear=nl, max_it=60))
+        s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, BCS)
+        its[nl] = s.solve_steady()
+        cd[nl] = s.force("cylinder", tm.facet_tags, tm.facet_names)[0]
+    assert cd["picard"] == pytest.approx(cd["newton"], rel=1e-8)
+    assert its["picard"] > its["newton"]  # linear against quadratic convergence

@@ -141,3 +141,31 @@ def test_alpha_one_and_no_source_is_exactly_navier_stokes(comm):
         sols.append(s.w.x.array.copy())
     assert np.allclose(sols[1], sols[0], rtol=0, atol=1e-10)
     assert np.allclose(sols[2], sols[0], rtol=0, atol=1e-10)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("scheme", ["bdf1", "bdf2"])
+def test_void_fraction_time_derivative_drives_the_expected_outflow(comm, scheme):
+    """α uniform in space, α(t) = 0.5 (1 + t), closed end at x = 0, slip walls, outlet at x = 2:
+    continuity ∂α/∂t + ∇·(αu) = 0 gives u_x = -(α'/α) x, linear in x (in the P1 space) and BDF
+    is exact for α linear in t.  With negligible inertia (ρ = 1e-8) the pressure is then uniform
+    too, so the discrete solution is exact up to O(ρ).  With the term switched off the fluid
+    stays at rest."""
+    tm = box(comm, [0.0, 0.0], [2.0, 1.0], [8, 4])
+    msh = tm.mesh
+    bcs = {"xmin": ff.VelocityInlet(velocity=0.0), "xmax": ff.Outlet(),
+           "ymin": ff.Slip(), "ymax": ff.Slip()}
+    for on in (True, False):
+        a = dx.dolfinx.fem.Function(dx.functionspace(msh, dx.element("Lagrange", msh, 1)))
+        a.x.array[:] = 0.5
+        params = ff.FluidParams(density=1e-8, viscosity=MU, element="P1-P1", dt=0.1, scheme=scheme,
+                                alpha_dt=on)
+        s = ff.FluidSolver(msh, tm.facet_tags, tm.facet_names, params, bcs, alpha=a)
+        for _ in range(3):
+            a.x.array[:] = 0.5 * (1 + s.t + 0.1)  # α at the new time level
+            s.step()
+        u = s.velocity()
+        X = u.function_space.tabulate_dof_coordinates()
+        ux = u.x.array.reshape(-1, 2)[:, 0]
+        expected = -(0.5 / (0.5 * (1 + s.t))) * X[:, 0] if on else 0.0 * X[:, 0]
+        assert np.allclose(ux, expected, atol=1e-7)
