@@ -79,8 +79,8 @@ class _GradientRecovery:
         self._rhs = dx.form(ufl.inner(ufl.grad(u), phi) * ufl.dx)
         ones = ufl.as_matrix([[1.0] * gdim] * gdim)
         self._b = dx.create_vector(self._rhs)
-        mass = dx.create_vector(dx.form(ufl.inner(ones, phi) * ufl.dx))
-        dx.assemble_vector(mass, dx.form(ufl.inner(ones, phi) * ufl.dx))
+        lumped = dx.form(ufl.inner(ones, phi) * ufl.dx)
+        mass = dx.assemble_vector(dx.create_vector(lumped), lumped)
         self._inv_mass = mass.copy()
         self._inv_mass.reciprocal()
         self._g = dx.petsc_vec(self.G)
@@ -209,7 +209,11 @@ class FluidSolver:
             F += self.bc.natural
         self._F_ufl = F
         picard = params.solver.nonlinear == "picard"
-        F_lin = F if not picard else residual(u_k) + (self.bc.natural or 0)
+        F_lin = F
+        if picard:  # same residual, Jacobian of the Oseen problem (convecting velocity frozen)
+            F_lin = residual(u_k)
+            if self.bc.natural is not None:
+                F_lin += self.bc.natural
         J = ufl.derivative(F_lin, self.w, ufl.TrialFunction(W))
         self.bcs = list(self.bc.bcs)
         if not self.bc.outlets:
@@ -219,7 +223,6 @@ class FluidSolver:
         self._force_phi = fem.Function(W)
         self._force_form = None
         self._force_tag = None
-        self.u_out = self.p_out = None
         self._setup_snes()
         self.setup_s = time.perf_counter() - t0
 
@@ -395,8 +398,9 @@ class FluidSolver:
         self.bc.update(self.t)
         try:
             its = self._solve()
-        except FluidError:
+        except FluidError:  # leave the last good state, so that a caller can retry (smaller dt)
             self.t -= dt
+            self.w.x.array[:] = self.w_n.x.array
             raise
         self.w_nm1.x.array[:] = self.w_n.x.array
         self.w_n.x.array[:] = self.w.x.array
