@@ -1,0 +1,39 @@
+"""Velocity Verlet for translation and rotation (spheres: I = 2/5 m R²).
+
+    v(t + dt/2) = v(t) + dt/2 F(t)/m,   x(t + dt) = x(t) + dt v(t + dt/2),
+    v(t + dt)   = v(t + dt/2) + dt/2 F(t + dt)/m,
+and the same for ω with the torque and the moment of inertia (Allen & Tildesley 1987, ch. 3).
+Forces are evaluated with the half-step velocities, as in LIGGGHTS.
+
+External fluid forces enter through the kick: a constant part F_ext (pressure gradient, lift,
+...) and a drag β (u - v) with β >= 0 treated implicitly in v, so that particles whose relaxation
+time m/β is far below dt stay stable:  v_new = (v + h (F + F_ext + β u)/m) / (1 + h β / m).
+"""
+
+from __future__ import annotations
+
+from numba import njit, prange
+
+
+@njit(cache=True, parallel=True)
+def kick(v, omega, F, T, mass, inertia, n, h, gravity, has_ext, ext_F, ext_T, beta, u_fluid):
+    for i in prange(n):
+        inv_m = 1.0 / mass[i]
+        inv_i = 1.0 / inertia[i]
+        if has_ext:
+            a = h * beta[i] * inv_m
+            for d in range(3):
+                v[i, d] = (v[i, d] + h * ((F[i, d] + ext_F[i, d] + beta[i] * u_fluid[i, d]) * inv_m
+                                          + gravity[d])) / (1.0 + a)
+                omega[i, d] += h * (T[i, d] + ext_T[i, d]) * inv_i
+        else:
+            for d in range(3):
+                v[i, d] += h * (F[i, d] * inv_m + gravity[d])
+                omega[i, d] += h * T[i, d] * inv_i
+
+
+@njit(cache=True, parallel=True)
+def drift(x, v, n, dt):
+    for i in prange(n):
+        for d in range(3):
+            x[i, d] += dt * v[i, d]

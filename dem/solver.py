@@ -1,0 +1,376 @@
+"""DEMSolver: particles, walls and materials advanced by velocity Verlet.
+
+``advance(n_steps, dt)`` runs compiled segments of the step loop; Python only steps in to rebuild
+the neighbour list (when a particle has moved more than half the skin, or was removed), to grow
+the impact-record buffer, and between calls (insertion, output, coupling).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numba import njit
+
+from . import grid
+from .contact import ROLLING
+from .errors import DEMError
+from .integrate import drift, kick
+from .materials import MaterialTable
+from .pairs import allocate_buffers, pair_forces, reduce_chunks
+from .particles import ParticleSet
+from .walls import (MAX_WALL_CONTACTS, N_INFO, N_RECORD, RECORD_COLUMNS, Walls, collect_records,
+                    wall_forces)
+
+REBUILD, GROW_RECORDS, DONE = 1, 2, 0
+
+
+@dataclass
+class External:
+    """Per-particle fluid forces held constant over an ``advance`` call (rows follow the current
+    particle order, see :attr:`DEMSolver.particles`): force and torque (N, N m), and a drag
+    coefficient β (kg/s) with the fluid velocity u, applied implicitly as β (u - v)."""
+
+    force: np.ndarray
+    torque: np.ndarray
+    beta: np.ndarray
+    u: np.ndarray
+
+
+@njit(cache=True)
+def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, material, gid, alive, n,
+             x_ref, half_skin2, start, nbr, hist, pairs, rolling, P, Pi, C, Ci, outlets, gravity,
+             F, T, Fbuf, Tbuf, wfeat, whist, winfo, ended, records, n_rec, has_ext, ext_F, ext_T,
+             beta, u_fluid):
+    """Steps until done, or a rebuild is due (status 1: the step's kick and drift are done), or
+    the record buffer may overflow (status 2, after a completed step)."""
+    steps = 0
+    n_over = 0
+    while steps < n_steps:
+        if not resume:
+            kick(v, omega, F, T, mass, inertia, n, 0.5 * dt, gravity, has_ext, ext_F, ext_T, beta,
+                 u_fluid)
+            drift(x, v, n, dt)
+            gone = 0
+            for k in range(outlets.shape[0]):
+                for i in range(n):
+                    if alive[i] and ((x[i, 0] - outlets[k, 0]) * outlets[k, 3]
+                                     + (x[i, 1] - outlets[k, 1]) * outlets[k, 4]
+                                     + (x[i, 2] - outlets[k, 2]) * outlets[k, 5]) < 0.0:
+                        alive[i] = False
+                        gone += 1
+            if gone > 0 or grid.max_displacement_sq(x, x_ref, n) > half_skin2:
+                return steps, t, n_rec, n_over, REBUILD
+        resume = False
+        t += dt
+        pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, hist, pairs,
+                    rolling, dt, Fbuf, Tbuf)
+        reduce_chunks(Fbuf, Tbuf, n, F, T)
+        if P.shape[0] + C.shape[0] > 0:
+            n_end, over = wall_forces(x, v, omega, radius, mass, inertia, material, gid, n, P, Pi,
+                                      C, Ci, pairs, rolling, dt, t, wfeat, whist, winfo, ended, F, T)
+            n_over += over
+            if n_end > 0:
+                n_rec = collect_records(ended, n, records, n_rec)
+        kick(v, omega, F, T, mass, inertia, n, 0.5 * dt, gravity, has_ext, ext_F, ext_T, beta,
+             u_fluid)
+        steps += 1
+        if n_rec + n * MAX_WALL_CONTACTS > records.shape[0]:
+            return steps, t, n_rec, n_over, GROW_RECORDS
+    return steps, t, n_rec, n_over, DONE
+
+
+class DEMSolver:
+    """Soft-sphere DEM.
+
+    Args:
+        particles: the spheres (rows are reordered at every neighbour-list rebuild; use ``gid``).
+        materials: material table; every (particle, particle) and (particle, wall) material pair
+            that occurs must be given.
+        walls: static walls (or None).
+        gravity: (gx, gy, gz) in m/s².
+        rolling: "none", "cdt" (constant directional torque, type A) or "epsd" (type C).
+        skin: Verlet skin (m); default 0.2 x the largest radius... at least 10 % of the diameter.
+        rayleigh_fraction: largest allowed dt as a fraction of the Rayleigh time.
+        outlets: planes (point, normal) behind which (against the normal) particles are removed.
+        threads: worker threads (default numba's, i.e. the number of cores).
+    """
+
+    def __init__(self, particles: ParticleSet, materials: MaterialTable, walls: Walls | None = None,
+                 gravity=(0.0, 0.0, 0.0), rolling: str = "none", skin: float | None = None,
+                 rayleigh_fraction: float = 0.2, outlets=(), threads: int | None = None):
+        if rolling not in ROLLING:
+            raise DEMError(f"rolling = {rolling!r}: one of {sorted(ROLLING)}")
+        if not 0 < rayleigh_fraction <= 1:
+            raise DEMError(f"rayleigh_fraction = {rayleigh_fraction}: must be in (0, 1]")
+        g = np.asarray(gravity, float)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise DEMError(f"gravity = {gravity!r}: three finite numbers (m/s^2)")
+        self.particles = particles
+        self.materials = materials
+        self.walls = walls or Walls()
+        self.gravity = g
+        self.rolling = ROLLING[rolling]
+        self.rayleigh_fraction = rayleigh_fraction
+        self.skin = skin
+        self.threads = threads or numba.get_num_threads()
+        self.outlets = np.zeros((len(outlets), 6))
+        for k, (p, nrm) in enumerate(outlets):
+            nrm = np.asarray(nrm, float)
+            self.outlets[k, :3], self.outlets[k, 3:] = p, nrm / np.linalg.norm(nrm)
+        self.P, self.Pi, self.C, self.Ci = self.walls.arrays()
+        self.t = 0.0
+        self.step_count = 0
+        self.removed = 0
+        self.rebuilds = 0
+        self.contact_overflows = 0
+        self.records = np.zeros((1024, N_RECORD))
+        self.n_records = 0
+        self._cap = 0
+        self.start = np.zeros(1, dtype=np.int64)
+        self.nbr = np.zeros(0, dtype=np.int64)
+        self.hist = np.zeros((0, 6))
+        self._allocate(particles.capacity)
+        self._forces_current = False
+
+    # --- storage that follows the particles ---------------------------------------------------------
+    def _allocate(self, cap: int) -> None:
+        old = None if self._cap == 0 else (self.F, self.T, self.wfeat, self.whist, self.winfo)
+        self.F = np.zeros((cap, 3))
+        self.T = np.zeros((cap, 3))
+        self.wfeat = np.full((cap, MAX_WALL_CONTACTS), -1, dtype=np.int64)
+        self.whist = np.zeros((cap, MAX_WALL_CONTACTS + 1, 6))
+        self.winfo = np.zeros((cap, MAX_WALL_CONTACTS, N_INFO))
+        self.ended = np.full((cap, MAX_WALL_CONTACTS, N_RECORD), -1.0)
+        self.x_ref = np.zeros((cap, 3))
+        if old is not None:
+            n = self._n_list
+            for new, o in zip((self.F, self.T, self.wfeat, self.whist, self.winfo), old):
+                new[:n] = o[:n]
+        self.Fbuf, self.Tbuf = allocate_buffers(self.threads, cap)
+        self._cap = cap
+
+    _n_list = 0  # particles covered by the current neighbour list
+
+    def _check_materials(self) -> None:
+        ps = self.particles
+        mats = set(np.unique(ps.view("material")).tolist())
+        for a in mats:
+            if not 0 <= a < len(self.materials.materials):
+                raise DEMError(f"particle material {a}: no such material index")
+            for b in mats:
+                self.materials.require_pair(a, b, "particle-particle contacts")
+            for w in self.walls.materials():
+                self.materials.require_pair(a, w, "particle-wall contacts")
+
+    def rayleigh_time(self) -> float:
+        ps = self.particles
+        r, m = ps.view("radius"), ps.view("material")
+        if len(r) == 0:
+            return math.inf
+        return min(self.materials.rayleigh_time(float(r[m == k].min()), int(k))
+                   for k in np.unique(m))
+
+    def check_dt(self, dt: float, force: bool = False) -> None:
+        if not (dt > 0 and math.isfinite(dt)):
+            raise DEMError(f"dt = {dt}: must be a finite number > 0 (s)")
+        tr = self.rayleigh_time()
+        if dt > self.rayleigh_fraction * tr and not force:
+            raise DEMError(
+                f"dt = {dt:.4g} s is {dt / tr:.3f} of the Rayleigh time {tr:.4g} s; allowed up "
+                f"to rayleigh_fraction = {self.rayleigh_fraction} (dt <= "
+                f"{self.rayleigh_fraction * tr:.4g} s), or pass force=True")
+
+    def _rebuild(self) -> None:
+        ps = self.particles
+        n_old = self._n_list
+        if n_old:
+            keys, flip, vals = grid.active_history(self.start, self.nbr, ps.gid, self.hist, n_old)
+        else:
+            keys = np.zeros(0, dtype=np.int64)
+            flip = np.zeros(0, dtype=np.bool_)
+            vals = np.zeros((0, 6))
+        n = ps.n
+        if ps.capacity > self._cap:
+            self._allocate(ps.capacity)
+        alive = ps.alive[:n]
+        self.removed += int(n - np.count_nonzero(alive))
+        rmax = float(ps.radius[:n][alive].max()) if np.any(alive) else 0.0
+        skin = self.skin if self.skin is not None else 0.2 * rmax
+        self._skin = skin
+        if np.any(alive):
+            lo, inv, dims = grid.grid_geometry(ps.x[:n][alive], ps.radius[:n][alive],
+                                               int(np.count_nonzero(alive)), skin)
+        else:
+            lo, inv, dims = np.zeros(3), 1.0, np.ones(3, dtype=np.int64)
+        cell = grid.cell_of(ps.x, n, lo, inv, dims)
+        order, cstart = grid.sort_by_cell(cell, alive, int(np.prod(dims)))
+        ps.permute(order)
+        for a in (self.wfeat, self.whist, self.winfo, self.F, self.T):
+            a[: len(order)] = a[order]
+        m = ps.n
+        self.start, self.nbr = grid.half_list(ps.x, ps.radius, m, cell[order], cstart, dims, skin)
+        self.hist = np.zeros((len(self.nbr), 6))
+        grid.restore_history(self.start, self.nbr, ps.gid, m, keys, flip, vals, self.hist)
+        self.x_ref[:m] = ps.x[:m]
+        self._n_list = m
+        self.rebuilds += 1
+
+    # --- stepping -----------------------------------------------------------------------------------
+    def advance(self, n_steps: int, dt: float, external: External | None = None,
+                force: bool = False) -> None:
+        """Advance ``n_steps`` steps of ``dt``; ``external`` fluid forces are held constant."""
+        if n_steps <= 0:
+            return
+        self.check_dt(dt, force)
+        ps = self.particles
+        self._ensure_list()
+        if not self._forces_current:  # forces at the current positions for the first half kick
+            self._compute_forces(dt)
+        has_ext = external is not None
+        n = ps.n
+        if has_ext:
+            ext = (np.ascontiguousarray(external.force, float), np.ascontiguousarray(external.torque, float),
+                   np.ascontiguousarray(external.beta, float), np.ascontiguousarray(external.u, float))
+            for a, name in zip(ext, ("force", "torque", "beta", "u")):
+                if len(a) != n:
+                    raise DEMError(f"external.{name}: {len(a)} rows for {n} particles")
+        else:
+            ext = (self.F[:0], self.T[:0], np.zeros(0), self.F[:0])
+        half_skin2 = (0.5 * self._skin) ** 2
+        done, resume = 0, False
+        while done < n_steps:
+            steps, self.t, self.n_records, over, status = _segment(
+                n_steps - done, dt, self.t, resume, ps.x, ps.v, ps.omega, ps.radius, ps.mass,
+                ps.inertia, ps.material, ps.gid, ps.alive, ps.n, self.x_ref, half_skin2,
+                self.start, self.nbr, self.hist, self.materials.pairs, self.rolling, self.P,
+                self.Pi, self.C, self.Ci, self.outlets, self.gravity, self.F, self.T, self.Fbuf,
+                self.Tbuf, self.wfeat, self.whist, self.winfo, self.ended, self.records,
+                self.n_records, has_ext, *ext)
+            done += steps
+            self.contact_overflows += over
+            resume = False
+            if status == REBUILD:
+                if has_ext and np.count_nonzero(ps.alive[: ps.n]) != ps.n:
+                    raise DEMError("a particle left through an outlet while external forces were "
+                                   "applied; advance the coupled system one fluid step at a time")
+                self._rebuild()
+                resume = True
+            elif status == GROW_RECORDS:
+                self.records = np.concatenate([self.records, np.zeros_like(self.records)])
+        self.step_count += n_steps
+        self._forces_current = True
+
+    def _ensure_list(self) -> None:
+        """Rebuild the neighbour list if particles were added since it was built."""
+        if self._n_list != self.particles.n or self.hist.shape[0] != len(self.nbr):
+            self._check_materials()
+            self._rebuild()
+            self._forces_current = False
+
+    def _compute_forces(self, dt: float) -> None:
+        """Forces at the current state without moving anything (one zero-length force pass)."""
+        ps = self.particles
+        n = ps.n
+        pair_forces(ps.x, ps.v, ps.omega, ps.radius, ps.mass, ps.inertia, ps.material, n,
+                    self.start, self.nbr, self.hist, self.materials.pairs, self.rolling, 0.0,
+                    self.Fbuf, self.Tbuf)
+        reduce_chunks(self.Fbuf, self.Tbuf, n, self.F, self.T)
+        if self.P.shape[0] + self.C.shape[0] > 0:
+            wall_forces(ps.x, ps.v, ps.omega, ps.radius, ps.mass, ps.inertia, ps.material, ps.gid,
+                        n, self.P, self.Pi, self.C, self.Ci, self.materials.pairs, self.rolling,
+                        0.0, self.t, self.wfeat, self.whist, self.winfo, self.ended, self.F, self.T)
+            self.n_records = collect_records(self.ended, n, self.records, self.n_records)
+        self._forces_current = True
+
+    # --- checkpoint -----------------------------------------------------------------------------------
+    _STATE = ("start", "nbr", "hist", "x_ref", "F", "T", "wfeat", "whist", "winfo")
+
+    def state(self) -> dict:
+        """Everything that evolves, as arrays: restoring it continues the run bitwise."""
+        n = self.particles.n
+        d = {f"p_{k}": v for k, v in self.particles.state().items()}
+        for k in self._STATE:
+            a = getattr(self, k)
+            d[k] = a[:n].copy() if k in ("x_ref", "F", "T", "wfeat", "whist", "winfo") else a.copy()
+        d["records"] = self.records[: self.n_records].copy()
+        d["scalars"] = np.array([self.t, self.step_count, self.removed, self.rebuilds,
+                                 self.contact_overflows, self._n_list, self._skin,
+                                 float(self._forces_current)])
+        d["config"] = self._fingerprint()
+        return d
+
+    def _fingerprint(self) -> np.ndarray:
+        return np.concatenate([self.materials.pairs.ravel(), self.P.ravel(), self.C.ravel(),
+                               self.gravity, [self.rolling, self.threads]])
+
+    def restore(self, d: dict) -> None:
+        """Load a :meth:`state` into this solver (same materials, walls, gravity, model and
+        thread count, which are checked)."""
+        fp = self._fingerprint()
+        if d["config"].shape != fp.shape or not np.array_equal(d["config"], fp):
+            raise DEMError("checkpoint: it was written with other materials, walls, gravity, "
+                           "rolling model or thread count than this solver has")
+        self.particles = ParticleSet.from_state({k[2:]: v for k, v in d.items()
+                                                 if k.startswith("p_")})
+        self._allocate(self.particles.capacity)
+        n = self.particles.n
+        for k in self._STATE:
+            if k in ("start", "nbr", "hist"):
+                setattr(self, k, d[k].copy())
+            else:
+                getattr(self, k)[:n] = d[k]
+        self.records = np.zeros((max(1024, 2 * len(d["records"])), N_RECORD))
+        self.records[: len(d["records"])] = d["records"]
+        self.n_records = len(d["records"])
+        (self.t, steps, removed, rebuilds, over, n_list, self._skin,
+         fc) = d["scalars"].tolist()
+        self.step_count, self.removed, self.rebuilds = int(steps), int(removed), int(rebuilds)
+        self.contact_overflows, self._n_list = int(over), int(n_list)
+        self._forces_current = bool(fc)
+
+    # --- diagnostics --------------------------------------------------------------------------------
+    def kinetic_energy(self) -> float:
+        ps = self.particles
+        v, w = ps.view("v"), ps.view("omega")
+        return float(0.5 * np.sum(ps.view("mass") * np.sum(v * v, axis=1))
+                     + 0.5 * np.sum(ps.view("inertia") * np.sum(w * w, axis=1)))
+
+    def elastic_energy(self) -> float:
+        """Normal (Hertz) elastic energy stored in the contacts with particles and planes."""
+        self._ensure_list()
+        ps = self.particles
+        return float(_elastic_energy(ps.x, ps.radius, ps.material, self._n_list, self.start,
+                                     self.nbr, self.materials.pairs, self.P, self.Pi, self.C,
+                                     self.Ci))
+
+    def impact_records(self) -> dict:
+        """Finished particle-wall contacts as columns (see ``walls.RECORD_COLUMNS``); ``tag``
+        holds the index into ``walls.tags``."""
+        r = self.records[: self.n_records]
+        return {c: r[:, k].copy() for k, c in enumerate(RECORD_COLUMNS)}
+
+
+@njit(cache=True)
+def _elastic_energy(x, radius, material, n, start, nbr, pairs, P, Pi, C, Ci):
+    """Hertz normal elastic energy U = 8/15 E* sqrt(R*) δ^{5/2}, over pairs and plane/cylinder
+    contacts (the tangential spring energy is not included)."""
+    U = 0.0
+    for i in range(n):
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            d = math.sqrt((x[i, 0] - x[j, 0]) ** 2 + (x[i, 1] - x[j, 1]) ** 2
+                          + (x[i, 2] - x[j, 2]) ** 2)
+            delta = radius[i] + radius[j] - d
+            if delta > 0.0:
+                Reff = radius[i] * radius[j] / (radius[i] + radius[j])
+                U += 8.0 / 15.0 * pairs[material[i], material[j], 0] * math.sqrt(Reff) * delta**2.5
+        for k in range(P.shape[0]):
+            d = ((x[i, 0] - P[k, 0]) * P[k, 3] + (x[i, 1] - P[k, 1]) * P[k, 4]
+                 + (x[i, 2] - P[k, 2]) * P[k, 5])
+            delta = radius[i] - d
+            if delta > 0.0:
+                U += 8.0 / 15.0 * pairs[material[i], Pi[k, 0], 0] * math.sqrt(radius[i]) * delta**2.5
+    return U
