@@ -22,7 +22,7 @@ from .materials import MaterialTable
 from .pairs import allocate_buffers, pair_forces, reduce_chunks
 from .particles import ParticleSet
 from .walls import (MAX_WALL_CONTACTS, N_INFO, N_RECORD, RECORD_COLUMNS, Walls, collect_records,
-                    wall_forces)
+                    triangle_candidates, wall_forces)
 
 REBUILD, GROW_RECORDS, DONE = 1, 2, 0
 
@@ -41,9 +41,9 @@ class External:
 
 @njit(cache=True)
 def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, material, gid, alive, n,
-             x_ref, half_skin2, start, nbr, hist, pairs, rolling, P, Pi, C, Ci, outlets, gravity,
-             F, T, Fbuf, Tbuf, wfeat, whist, winfo, ended, records, n_rec, has_ext, ext_F, ext_T,
-             beta, u_fluid):
+             x_ref, half_skin2, start, nbr, hist, pairs, rolling, geom, tstart, tlist, outlets,
+             gravity, F, T, Fbuf, Tbuf, wfeat, whist, winfo, ended, records, n_rec, has_ext, ext_F,
+             ext_T, beta, u_fluid):
     """Steps until done, or a rebuild is due (status 1: the step's kick and drift are done), or
     the record buffer may overflow (status 2, after a completed step)."""
     steps = 0
@@ -68,9 +68,10 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
         pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, hist, pairs,
                     rolling, dt, Fbuf, Tbuf)
         reduce_chunks(Fbuf, Tbuf, n, F, T)
-        if P.shape[0] + C.shape[0] > 0:
-            n_end, over = wall_forces(x, v, omega, radius, mass, inertia, material, gid, n, P, Pi,
-                                      C, Ci, pairs, rolling, dt, t, wfeat, whist, winfo, ended, F, T)
+        if geom[0].shape[0] + geom[2].shape[0] + geom[5].shape[0] > 0:
+            n_end, over = wall_forces(x, v, omega, radius, mass, inertia, material, gid, n, geom,
+                                      tstart, tlist, pairs, rolling, dt, t, wfeat, whist, winfo,
+                                      ended, F, T)
             n_over += over
             if n_end > 0:
                 n_rec = collect_records(ended, n, records, n_rec)
@@ -120,7 +121,10 @@ class DEMSolver:
         for k, (p, nrm) in enumerate(outlets):
             nrm = np.asarray(nrm, float)
             self.outlets[k, :3], self.outlets[k, 3:] = p, nrm / np.linalg.norm(nrm)
-        self.P, self.Pi, self.C, self.Ci = self.walls.arrays()
+        self.geom = self.walls.arrays()
+        self.P, self.Pi, self.C, self.Ci = self.geom[:4]
+        self.tstart = np.zeros(1, dtype=np.int64)
+        self.tlist = np.zeros(0, dtype=np.int64)
         self.t = 0.0
         self.step_count = 0
         self.removed = 0
@@ -214,6 +218,9 @@ class DEMSolver:
         self.start, self.nbr = grid.half_list(ps.x, ps.radius, m, cell[order], cstart, dims, skin)
         self.hist = np.zeros((len(self.nbr), 6))
         grid.restore_history(self.start, self.nbr, ps.gid, m, keys, flip, vals, self.hist)
+        if len(self.geom[5]):
+            self.tstart, self.tlist = triangle_candidates(ps.x, ps.radius, m, self.geom[4],
+                                                          self.geom[5], skin)
         self.x_ref[:m] = ps.x[:m]
         self._n_list = m
         self.rebuilds += 1
@@ -245,8 +252,8 @@ class DEMSolver:
             steps, self.t, self.n_records, over, status = _segment(
                 n_steps - done, dt, self.t, resume, ps.x, ps.v, ps.omega, ps.radius, ps.mass,
                 ps.inertia, ps.material, ps.gid, ps.alive, ps.n, self.x_ref, half_skin2,
-                self.start, self.nbr, self.hist, self.materials.pairs, self.rolling, self.P,
-                self.Pi, self.C, self.Ci, self.outlets, self.gravity, self.F, self.T, self.Fbuf,
+                self.start, self.nbr, self.hist, self.materials.pairs, self.rolling, self.geom,
+                self.tstart, self.tlist, self.outlets, self.gravity, self.F, self.T, self.Fbuf,
                 self.Tbuf, self.wfeat, self.whist, self.winfo, self.ended, self.records,
                 self.n_records, has_ext, *ext)
             done += steps
@@ -278,15 +285,16 @@ class DEMSolver:
                     self.start, self.nbr, self.hist, self.materials.pairs, self.rolling, 0.0,
                     self.Fbuf, self.Tbuf)
         reduce_chunks(self.Fbuf, self.Tbuf, n, self.F, self.T)
-        if self.P.shape[0] + self.C.shape[0] > 0:
+        if len(self.P) + len(self.C) + len(self.geom[5]) > 0:
             wall_forces(ps.x, ps.v, ps.omega, ps.radius, ps.mass, ps.inertia, ps.material, ps.gid,
-                        n, self.P, self.Pi, self.C, self.Ci, self.materials.pairs, self.rolling,
+                        n, self.geom, self.tstart, self.tlist, self.materials.pairs, self.rolling,
                         0.0, self.t, self.wfeat, self.whist, self.winfo, self.ended, self.F, self.T)
             self.n_records = collect_records(self.ended, n, self.records, self.n_records)
         self._forces_current = True
 
     # --- checkpoint -----------------------------------------------------------------------------------
-    _STATE = ("start", "nbr", "hist", "x_ref", "F", "T", "wfeat", "whist", "winfo")
+    _STATE = ("start", "nbr", "hist", "tstart", "tlist", "x_ref", "F", "T", "wfeat", "whist",
+              "winfo")
 
     def state(self) -> dict:
         """Everything that evolves, as arrays: restoring it continues the run bitwise."""
@@ -304,7 +312,7 @@ class DEMSolver:
 
     def _fingerprint(self) -> np.ndarray:
         return np.concatenate([self.materials.pairs.ravel(), self.P.ravel(), self.C.ravel(),
-                               self.gravity, [self.rolling, self.threads]])
+                               self.geom[4].ravel(), self.gravity, [self.rolling, self.threads]])
 
     def restore(self, d: dict) -> None:
         """Load a :meth:`state` into this solver (same materials, walls, gravity, model and
@@ -318,7 +326,7 @@ class DEMSolver:
         self._allocate(self.particles.capacity)
         n = self.particles.n
         for k in self._STATE:
-            if k in ("start", "nbr", "hist"):
+            if k in ("start", "nbr", "hist", "tstart", "tlist"):
                 setattr(self, k, d[k].copy())
             else:
                 getattr(self, k)[:n] = d[k]

@@ -34,6 +34,7 @@ class Walls:
 
     planes: list = field(default_factory=list)  # (point, normal, material, tag)
     cylinders: list = field(default_factory=list)  # (p0, axis, radius, length, inside, material, tag)
+    meshes: list = field(default_factory=list)  # (vertices, faces, material, tag)
     tags: list = field(default_factory=list)
 
     def _tag(self, tag: str) -> int:
@@ -73,8 +74,26 @@ class Walls:
             self.plane(hi, -e, material, tag)
         return self
 
+    def triangles(self, vertices, faces, material: int = 0, tag: str = "wall") -> "Walls":
+        """A triangle mesh (vertices (nv, 3), faces (nt, 3) of vertex indices), e.g. a gmsh
+        surface or an STL file (:func:`read_stl`).  Contacts are two-sided; each sphere gets one
+        contact per touched face, edge or vertex, with faces taking precedence over their edges
+        and edges over their vertices (so a sphere on the shared edge of two co-planar triangles
+        feels one contact)."""
+        V = np.asarray(vertices, float)
+        T = np.asarray(faces, np.int64)
+        if V.ndim != 2 or V.shape[1] != 3 or T.ndim != 2 or T.shape[1] != 3:
+            raise DEMError(f"triangles: vertices {V.shape} and faces {T.shape} must be (nv, 3), (nt, 3)")
+        if len(T) and (T.min() < 0 or T.max() >= len(V)):
+            raise DEMError("triangles: a face refers to a vertex that does not exist")
+        area = 0.5 * np.linalg.norm(np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]]), axis=1)
+        if np.any(area <= 0):
+            raise DEMError(f"triangles: {int(np.sum(area <= 0))} degenerate (zero-area) faces")
+        self.meshes.append((V, T, int(material), self._tag(tag)))
+        return self
+
     def arrays(self):
-        """Packed arrays for the kernels."""
+        """Packed arrays for the kernels: (P, Pi, C, Ci, V, Tv, Te, Ti, Ev)."""
         P = np.zeros((len(self.planes), 6))
         Pi = np.zeros((len(self.planes), 2), dtype=np.int64)
         for k, (p, n, m, t) in enumerate(self.planes):
@@ -85,10 +104,55 @@ class Walls:
         for k, (p0, a, r, L, inside, m, t) in enumerate(self.cylinders):
             C[k, :3], C[k, 3:6], C[k, 6], C[k, 7] = p0, a, r, L
             Ci[k] = (int(inside), m, t)
-        return P, Pi, C, Ci
+        Vs, Ts, Ti = [np.zeros((0, 3))], [np.zeros((0, 3), np.int64)], [np.zeros((0, 2), np.int64)]
+        off = 0
+        for V, T, m, t in self.meshes:
+            Vs.append(V)
+            Ts.append(T + off)
+            Ti.append(np.tile([m, t], (len(T), 1)))
+            off += len(V)
+        V, Tv, Ti = np.concatenate(Vs), np.concatenate(Ts), np.concatenate(Ti).astype(np.int64)
+        # unique edges (sorted vertex pairs) and the three edges of every face
+        e = np.sort(np.stack([Tv[:, [0, 1]], Tv[:, [1, 2]], Tv[:, [2, 0]]], axis=1), axis=2)
+        Ev, inv = np.unique(e.reshape(-1, 2), axis=0, return_inverse=True)
+        Te = inv.reshape(-1, 3).astype(np.int64)
+        Es, El = _csr(Te, len(Ev))
+        Vs_, Vl = _csr(Tv, len(V))
+        return (P, Pi, C, Ci, V, Tv, Te, Ti, Ev.astype(np.int64).reshape(-1, 2), Es, El, Vs_, Vl)
 
     def materials(self) -> set[int]:
-        return {p[2] for p in self.planes} | {c[5] for c in self.cylinders}
+        return ({p[2] for p in self.planes} | {c[5] for c in self.cylinders}
+                | {m[2] for m in self.meshes})
+
+
+def _csr(items, n):
+    """Inverse of a (nt, 3) table: for each of the n items, the rows (triangles) that hold it."""
+    rows = np.repeat(np.arange(len(items)), items.shape[1])
+    flat = items.ravel()
+    order = np.argsort(flat, kind="stable")
+    start = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(start, flat + 1, 1)
+    return np.cumsum(start), rows[order].astype(np.int64)
+
+
+def read_stl(path: str):
+    """Vertices and faces of an STL file (ASCII or binary), with coincident vertices merged."""
+    with open(path, "rb") as f:
+        data = f.read()
+    if data[:5] == b"solid" and b"facet" in data[:1024]:
+        pts = [list(map(float, line.split()[1:4])) for line in data.decode(errors="replace").splitlines()
+               if line.strip().startswith("vertex")]
+        P = np.array(pts, float)
+    else:
+        n = int(np.frombuffer(data[80:84], dtype="<u4")[0])
+        rec = np.frombuffer(data[84:84 + 50 * n], dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)),
+                                                                  ("a", "<u2")]))
+        P = rec["v"].reshape(-1, 3).astype(float)
+    if len(P) == 0 or len(P) % 3:
+        raise DEMError(f"{path}: not a readable STL file")
+    scale = max(1.0, float(np.abs(P).max()))
+    V, inv = np.unique(np.round(P / scale, 12), axis=0, return_inverse=True)
+    return V * scale, inv.reshape(-1, 3).astype(np.int64)
 
 
 # --- kernels ------------------------------------------------------------------------------------------
@@ -165,14 +229,19 @@ def _wall_contact(i, f, tag, mat_w, nx, ny, nz, delta, x, v, omega, radius, mass
 
 
 @njit(cache=True, parallel=True)
-def wall_forces(x, v, omega, radius, mass, inertia, material, gid, n, P, Pi, C, Ci, pairs,
+def wall_forces(x, v, omega, radius, mass, inertia, material, gid, n, geom, tstart, tlist, pairs,
                 rolling, dt, t, wfeat, whist, winfo, ended, F, T):
     """Add wall contact forces to F, T; closes ended contacts into ``ended`` (gid column >= 0).
+    ``geom`` is :meth:`Walls.arrays`; ``tstart``/``tlist`` the candidate triangles per particle.
 
     Returns (number of contacts ended, number of contacts without a free slot)."""
+    P, Pi, C, Ci, V, Tv, Te, Ti, Ev, Es, El, Vs, Vl = geom
     n_end = 0
     n_over = 0
     npl = P.shape[0]
+    f0 = npl + C.shape[0]  # first face feature id
+    nT = Tv.shape[0]
+    nE = Ev.shape[0]
     for i in prange(n):
         R = radius[i]
         seen = np.int64(0)
@@ -208,6 +277,25 @@ def wall_forces(x, v, omega, radius, mass, inertia, material, gid, n, P, Pi, C, 
             if delta > 0.0:
                 b = _wall_contact(i, npl + k, Ci[k, 2], Ci[k, 1], sg * r0 / rho, sg * r1 / rho,
                                   sg * r2 / rho, delta, x, v, omega, radius, mass, inertia,
+                                  material, pairs, rolling, dt, t, wfeat, whist, winfo, F, T)
+                seen |= b
+                over += b == 0
+        if nT > 0:
+            R2 = R * R
+            px, py, pz = x[i, 0], x[i, 1], x[i, 2]
+            for q in range(tstart[i], tstart[i + 1]):
+                tri = tlist[q]
+                cx, cy, cz, region = closest_on_triangle(px, py, pz, tri, V, Tv)
+                d2 = (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2
+                if d2 >= R2 or d2 == 0.0:
+                    continue
+                f = triangle_feature(px, py, pz, R2, tri, region, V, Tv, Te, Ev, Es, El, Vs, Vl,
+                                     nT, nE)
+                if f < 0:
+                    continue
+                d = np.sqrt(d2)
+                b = _wall_contact(i, f0 + f, Ti[tri, 1], Ti[tri, 0], (px - cx) / d, (py - cy) / d,
+                                  (pz - cz) / d, R - d, x, v, omega, radius, mass, inertia,
                                   material, pairs, rolling, dt, t, wfeat, whist, winfo, F, T)
                 seen |= b
                 over += b == 0
@@ -251,3 +339,127 @@ def collect_records(ended, n, records, n_rec):
                 ended[i, s, 9] = -1.0
                 n_rec += 1
     return n_rec
+
+
+@njit(cache=True)
+def closest_on_triangle(px, py, pz, t, V, Tv):
+    """Closest point of triangle t to p and its region: 0 face, 1-3 edge k-1 (v0v1, v1v2, v2v0),
+    4-6 vertex k-4 (Ericson 2005, Real-Time Collision Detection, §5.1.5)."""
+    a, b, c = Tv[t, 0], Tv[t, 1], Tv[t, 2]
+    ax, ay, az = V[a, 0], V[a, 1], V[a, 2]
+    abx, aby, abz = V[b, 0] - ax, V[b, 1] - ay, V[b, 2] - az
+    acx, acy, acz = V[c, 0] - ax, V[c, 1] - ay, V[c, 2] - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0.0 and d2 <= 0.0:
+        return ax, ay, az, 4
+    bpx, bpy, bpz = px - V[b, 0], py - V[b, 1], pz - V[b, 2]
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
+    if d3 >= 0.0 and d4 <= d3:
+        return V[b, 0], V[b, 1], V[b, 2], 5
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        w = d1 / (d1 - d3)
+        return ax + w * abx, ay + w * aby, az + w * abz, 1
+    cpx, cpy, cpz = px - V[c, 0], py - V[c, 1], pz - V[c, 2]
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
+    if d6 >= 0.0 and d5 <= d6:
+        return V[c, 0], V[c, 1], V[c, 2], 6
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        w = d2 / (d2 - d6)
+        return ax + w * acx, ay + w * acy, az + w * acz, 3
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        bx, by, bz = V[b, 0], V[b, 1], V[b, 2]
+        return bx + w * (V[c, 0] - bx), by + w * (V[c, 1] - by), bz + w * (V[c, 2] - bz), 2
+    den = 1.0 / (va + vb + vc)
+    v = vb * den
+    w = vc * den
+    return (ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w, 0)
+
+
+@njit(cache=True)
+def _dist2_region(px, py, pz, t, V, Tv):
+    cx, cy, cz, r = closest_on_triangle(px, py, pz, t, V, Tv)
+    return (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2, r
+
+
+@njit(cache=True)
+def _edge_has(Ev, e, vtx):
+    return Ev[e, 0] == vtx or Ev[e, 1] == vtx
+
+
+@njit(cache=True)
+def triangle_feature(px, py, pz, R2, t, region, V, Tv, Te, Ev, Es, El, Vs, Vl, nT, nE):
+    """Feature id (relative to the first face) of the contact of triangle t in ``region``, or -1
+    when a neighbouring triangle owns it: faces win over their edges and vertices, edges over
+    their vertices, and of several triangles reporting one edge or vertex the lowest wins."""
+    if region == 0:
+        return t
+    if region <= 3:
+        e = Te[t, region - 1]
+        for q in range(Es[e], Es[e + 1]):
+            u = El[q]
+            if u == t:
+                continue
+            d2, r = _dist2_region(px, py, pz, u, V, Tv)
+            if d2 < R2 and (r == 0 or (1 <= r <= 3 and Te[u, r - 1] == e and u < t)):
+                return -1
+        return nT + e
+    vtx = Tv[t, region - 4]
+    for q in range(Vs[vtx], Vs[vtx + 1]):
+        u = Vl[q]
+        if u == t:
+            continue
+        d2, r = _dist2_region(px, py, pz, u, V, Tv)
+        if d2 < R2:
+            if r == 0:
+                return -1
+            if 1 <= r <= 3 and _edge_has(Ev, Te[u, r - 1], vtx):
+                return -1
+            if r >= 4 and Tv[u, r - 4] == vtx and u < t:
+                return -1
+    return nT + nE + vtx
+
+
+@njit(cache=True, parallel=True)
+def triangle_candidates(x, radius, n, V, Tv, reach):
+    """Per particle, the triangles closer than R + reach (CSR: start, list).  Brute force over
+    the triangles' bounding boxes, parallel over particles; called at neighbour-list rebuilds."""
+    nT = Tv.shape[0]
+    lo = np.empty((nT, 3))
+    hi = np.empty((nT, 3))
+    for t in range(nT):
+        for d in range(3):
+            a, b, c = V[Tv[t, 0], d], V[Tv[t, 1], d], V[Tv[t, 2], d]
+            lo[t, d] = min(a, min(b, c))
+            hi[t, d] = max(a, max(b, c))
+    count = np.zeros(n + 1, dtype=np.int64)
+    for i in prange(n):
+        count[i + 1] = _candidates(x, radius[i] + reach, i, lo, hi, V, Tv, 0, count, False)
+    for i in range(n):
+        count[i + 1] += count[i]
+    out = np.empty(count[n], dtype=np.int64)
+    for i in prange(n):
+        _candidates(x, radius[i] + reach, i, lo, hi, V, Tv, count[i], out, True)
+    return count, out
+
+
+@njit(cache=True)
+def _candidates(x, r, i, lo, hi, V, Tv, k0, out, fill):
+    k = k0
+    for t in range(lo.shape[0]):
+        if (x[i, 0] + r < lo[t, 0] or x[i, 0] - r > hi[t, 0] or x[i, 1] + r < lo[t, 1]
+                or x[i, 1] - r > hi[t, 1] or x[i, 2] + r < lo[t, 2] or x[i, 2] - r > hi[t, 2]):
+            continue
+        d2, _ = _dist2_region(x[i, 0], x[i, 1], x[i, 2], t, V, Tv)
+        if d2 < r * r:
+            if fill:
+                out[k] = t
+            k += 1
+    return k - k0

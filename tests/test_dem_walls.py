@@ -1,0 +1,121 @@
+"""DEM walls: triangle meshes (faces, shared edges and vertices count once), cylinders, STL,
+impact records on files, outlets."""
+
+import math
+
+import numpy as np
+import pytest
+
+from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet, Walls
+from dem.io import save_records
+from dem.walls import read_stl
+
+MAT = Material("glass", density=2500, poisson=0.25, youngs=1e8)
+RIGID = Material("rigid", density=1e4, poisson=0.0, youngs=1e30)
+MT = MaterialTable([MAT, RIGID], {("glass", "glass"): Interaction(0.5),
+                                  ("glass", "rigid"): Interaction(0.5)})
+R = 1e-3
+
+
+def drop(walls, x0, v0=(0.0, 0.0, -0.5), steps=4000, frac=0.05):
+    ps = ParticleSet()
+    ps.add([x0], radius=R, density=2500, v=[v0])
+    s = DEMSolver(ps, MT, walls)
+    dt = frac * s.rayleigh_time()  # 0.05: about 60 steps per contact
+    fmax = 0.0
+    for _ in range(int(steps / frac / 20) // 50):
+        s.advance(50, dt)
+        fmax = max(fmax, np.linalg.norm(s.F[0]))
+        if s.n_records:
+            break
+    return s, fmax
+
+
+def square(z=0.0, n=1):
+    """The unit-ish square [-L, L]² at height z split into 2 n² triangles."""
+    L = 5 * R
+    g = np.linspace(-L, L, n + 1)
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    V = np.column_stack([X.ravel(), Y.ravel(), np.full(X.size, z)])
+    idx = np.arange(V.shape[0]).reshape(n + 1, n + 1)
+    T = []
+    for i in range(n):
+        for j in range(n):
+            a, b, c, d = idx[i, j], idx[i + 1, j], idx[i + 1, j + 1], idx[i, j + 1]
+            T += [[a, b, c], [a, c, d]]
+    return V, np.array(T)
+
+
+@pytest.mark.parametrize("where", ["face", "shared edge", "shared vertex"])
+def test_triangulated_floor_gives_one_contact_like_a_plane(where):
+    """A sphere dropped on a triangulated floor, on a face, on the diagonal shared by two
+    co-planar triangles, or on the vertex shared by six: one contact, and the same rebound and
+    peak force as on the analytical plane."""
+    V, T = square(n=2)
+    x0 = {"face": (1.3 * R, 0.4 * R, 1.2 * R), "shared edge": (2.5 * R, 2.5 * R, 1.2 * R),
+          "shared vertex": (0.0, 0.0, 1.2 * R)}[where]
+    s_tri, f_tri = drop(Walls().triangles(V, T, material=1), x0)
+    s_pl, f_pl = drop(Walls().plane([0, 0, 0], [0, 0, 1], material=1), x0)
+    assert s_tri.n_records == 1 and s_pl.n_records == 1
+    assert s_tri.particles.v[0, 2] == pytest.approx(s_pl.particles.v[0, 2], rel=1e-9)
+    assert f_tri == pytest.approx(f_pl, rel=1e-9)
+    assert s_tri.impact_records()["fmax"][0] == pytest.approx(s_pl.impact_records()["fmax"][0],
+                                                              rel=1e-9)
+
+
+def test_convex_edge_pushes_along_the_closest_point_direction():
+    """A sphere falling straight down onto the top edge of a triangulated wedge (roof) whose
+    ridge is the x axis: one contact, the force points straight up (the edge normal)."""
+    L = 5 * R
+    V = np.array([[-L, 0, 0], [L, 0, 0], [-L, -L, -L], [L, -L, -L], [-L, L, -L], [L, L, -L]])
+    T = np.array([[0, 1, 3], [0, 3, 2], [0, 4, 5], [0, 5, 1]])
+    s, _ = drop(Walls().triangles(V, T, material=1), (0.0, 0.0, 1.2 * R))
+    assert s.n_records == 1
+    assert abs(s.particles.v[0, 1]) < 1e-12 and s.particles.v[0, 2] > 0
+
+
+def test_sphere_inside_a_pipe_bounces_off_the_cylinder():
+    walls = Walls().cylinder([0, 0, 0], [0, 0, 1], radius=5 * R, length=0.1, inside=True,
+                             material=1, tag="pipe")
+    s, _ = drop(walls, (0.0, 3.0 * R, 0.05), v0=(0.0, 0.5, 0.0), frac=0.005)
+    rec = s.impact_records()
+    assert s.n_records == 1 and s.walls.tags[int(rec["tag"][0])] == "pipe"
+    assert rec["y"][0] == pytest.approx(5 * R, rel=1e-3)  # contact point on the pipe wall
+    assert s.particles.v[0, 1] == pytest.approx(-0.5 * 0.5, rel=2e-3)  # restitution 0.5
+
+
+def test_stl_ascii_and_binary_read_the_same_mesh(tmp_path):
+    V, T = square(n=1)
+    tri = V[T]
+    text = "solid s\n" + "".join(
+        "facet normal 0 0 1\nouter loop\n" + "".join(f"vertex {a} {b} {c}\n" for a, b, c in t)
+        + "endloop\nendfacet\n" for t in tri) + "endsolid s\n"
+    (tmp_path / "a.stl").write_text(text)
+    rec = np.zeros(len(tri), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+    rec["v"] = tri
+    with open(tmp_path / "b.stl", "wb") as f:
+        f.write(b"\0" * 80 + np.uint32(len(tri)).tobytes() + rec.tobytes())
+    for name in ("a.stl", "b.stl"):
+        Vr, Tr = read_stl(str(tmp_path / name))
+        assert len(Vr) == 4 and len(Tr) == 2
+        assert np.allclose(np.sort(Vr, axis=0), np.sort(V, axis=0), atol=1e-9)
+
+
+def test_impact_records_are_saved_as_npz_and_csv(tmp_path):
+    s, _ = drop(Walls().plane([0, 0, 0], [0, 0, 1], material=1, tag="workpiece"), (0, 0, 1.2 * R))
+    rec = s.impact_records()
+    save_records(str(tmp_path / "r.npz"), rec, s.walls.tags)
+    save_records(str(tmp_path / "r.csv"), rec, s.walls.tags)
+    d = np.load(tmp_path / "r.npz")
+    assert d["vn"][0] == pytest.approx(0.5, rel=1e-2) and list(d["tags"]) == ["workpiece"]
+    lines = (tmp_path / "r.csv").read_text().splitlines()
+    assert lines[0].startswith("t,x,y,z,tag,vn,vt,fmax,duration") and ",workpiece," in lines[1]
+
+
+def test_outlet_removes_and_counts_particles():
+    ps = ParticleSet()
+    ps.add([[0, 0, 2 * R * k] for k in range(5)], radius=R, density=2500, v=[0, 0, -1.0])
+    s = DEMSolver(ps, MT, outlets=[([0, 0, -0.5 * R], [0, 0, 1])])
+    dt = 0.05 * s.rayleigh_time()
+    s.advance(int(0.02 / dt), dt)
+    assert s.removed == 5 and s.particles.n == 0
