@@ -1,0 +1,93 @@
+"""DEM as a system: insertion, external (fluid) forces with implicit drag, determinism, VTK."""
+
+import math
+
+import numpy as np
+import pytest
+
+from dem import DEMSolver, External, Interaction, Material, MaterialTable, ParticleSet, Walls
+from dem.insertion import Box, Disk, Inserter, SizeDistribution
+from dem.io import write_vtk
+
+MAT = Material("glass", density=2500, poisson=0.25, youngs=1e8)
+MT = MaterialTable([MAT], {("glass", "glass"): Interaction(0.8, friction=0.3)})
+
+
+def test_insertion_through_a_disk_keeps_the_rate_and_never_overlaps():
+    ps = ParticleSet()
+    ins = Inserter(Disk((0, 0, 0), (0, 0, 1), 5e-3), rate=2e4, velocity=(0, 0, 1.0),
+                   size=SizeDistribution("uniform", d_min=2e-4, d_max=4e-4), density=2500, seed=3)
+    s = DEMSolver(ps, MT)
+    dt = 0.05 * 1e-3  # insertion interval
+    for _ in range(20):
+        ins.insert(ps, dt)
+        s.advance(10, dt / 10, force=True)
+    assert ins.inserted + int(ins.owed) == pytest.approx(2e4 * 20 * dt, abs=1)
+    assert ins.missed == 0
+    x, r = ps.view("x"), ps.view("radius")
+    d = np.linalg.norm(x[:, None] - x[None], axis=2) + np.eye(len(x))
+    assert np.all(d >= (r[:, None] + r[None]) * (1 - 1e-12))
+    assert np.all(np.linalg.norm(x[:, :2], axis=1) <= 5e-3 + 1e-12)
+    assert 2e-4 <= 2 * r.min() and 2 * r.max() <= 4e-4
+
+
+def test_insertion_into_a_full_box_carries_the_shortfall_over():
+    ps = ParticleSet()
+    ins = Inserter(Box((0, 0, 0), (1e-3, 1e-3, 1e-3)), rate=1e6, velocity=(0, 0, 0),
+                   size=SizeDistribution("constant", d=4e-4), density=2500, seed=1, attempts=20)
+    ins.insert(ps, 1e-3)  # 1000 due, only a handful fit
+    assert 0 < ins.inserted < 30 and ins.missed == 1000 - ins.inserted
+    assert ins.owed == pytest.approx(1000 - ins.inserted)
+
+
+def test_same_seed_same_insertion():
+    def run():
+        ps = ParticleSet()
+        ins = Inserter(Box((0, 0, 0), (1e-2, 1e-2, 1e-2)), rate=1e4, velocity=(0, 0, 0),
+                       size=SizeDistribution("normal", d=3e-4, std=3e-5), density=2500, seed=7,
+                       velocity_spread=0.1)
+        ins.insert(ps, 1e-2)
+        return ps.view("x").copy(), ps.view("v").copy(), ps.view("radius").copy()
+    a, b = run(), run()
+    assert all(np.array_equal(p, q) for p, q in zip(a, b))
+
+
+def test_implicit_drag_reaches_the_stokes_terminal_velocity_with_a_large_step():
+    """A 20 µm sphere in water: relaxation time m/β = 5.6e-5 s; a step of 1e-3 s (18x larger)
+    is stable and lands on v_t = (m g - buoyancy) / β exactly."""
+    ps = ParticleSet()
+    d, mu, rho_f = 20e-6, 1e-3, 1000.0
+    ps.add([[0, 0, 0]], radius=d / 2, density=2500)
+    s = DEMSolver(ps, MT, gravity=(0, 0, -9.81))
+    beta = np.array([3 * math.pi * mu * d])
+    m = ps.mass[0]
+    buoy = np.array([[0, 0, rho_f * math.pi / 6 * d**3 * 9.81]])
+    ext = External(force=buoy, torque=np.zeros((1, 3)), beta=beta, u=np.zeros((1, 3)))
+    s.advance(50, 1e-3, external=ext, force=True)
+    vt = -(m * 9.81 - buoy[0, 2]) / beta[0]
+    assert ps.v[0, 2] == pytest.approx(vt, rel=1e-9)
+
+
+def bed(seed):
+    rng = np.random.default_rng(seed)
+    ps = ParticleSet()
+    ps.add(rng.uniform(1e-3, 9e-3, (300, 3)), radius=4e-4, density=2500,
+           v=rng.normal(0, 0.1, (300, 3)))
+    return DEMSolver(ps, MT, Walls().box([0, 0, 0], [1e-2, 1e-2, 1e-2]), gravity=(0, 0, -9.81),
+                     rolling="epsd")
+
+
+def test_same_seed_and_threads_give_bitwise_identical_runs():
+    runs = []
+    for _ in range(2):
+        s = bed(5)
+        s.advance(3000, 0.1 * s.rayleigh_time(), force=True)
+        runs.append((s.particles.view("x").copy(), s.particles.view("gid").copy()))
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+
+
+def test_particles_are_written_as_vtk(tmp_path):
+    s = bed(1)
+    write_vtk(str(tmp_path / "p.vtk"), s.particles)
+    text = (tmp_path / "p.vtk").read_text()
+    assert "POINTS 300 double" in text and "SCALARS radius" in text and "VECTORS velocity" in text
