@@ -235,78 +235,87 @@ def wall_forces(x, v, omega, radius, mass, inertia, material, gid, n, geom, tsta
     ``geom`` is :meth:`Walls.arrays`; ``tstart``/``tlist`` the candidate triangles per particle.
 
     Returns (number of contacts ended, number of contacts without a free slot)."""
-    P, Pi, C, Ci, V, Tv, Te, Ti, Ev, Es, El, Vs, Vl = geom
     n_end = 0
     n_over = 0
+    for i in prange(n):
+        ne, over = _walls_of(i, x, v, omega, radius, mass, inertia, material, gid, geom, tstart,
+                             tlist, pairs, rolling, dt, t, wfeat, whist, winfo, ended, F, T)
+        n_end += ne
+        n_over += over
+    return n_end, n_over
+
+
+@njit(cache=True)
+def _walls_of(i, x, v, omega, radius, mass, inertia, material, gid, geom, tstart, tlist, pairs,
+              rolling, dt, t, wfeat, whist, winfo, ended, F, T):
+    """All wall contacts of particle i (the body of :func:`wall_forces`)."""
+    P, Pi, C, Ci, V, Tv, Te, Ti, Ev, Es, El, Vs, Vl = geom
     npl = P.shape[0]
     f0 = npl + C.shape[0]  # first face feature id
     nT = Tv.shape[0]
     nE = Ev.shape[0]
-    for i in prange(n):
-        R = radius[i]
-        seen = np.int64(0)
-        over = 0
-        for k in range(npl):
-            d = ((x[i, 0] - P[k, 0]) * P[k, 3] + (x[i, 1] - P[k, 1]) * P[k, 4]
-                 + (x[i, 2] - P[k, 2]) * P[k, 5])
-            if d < R:
-                b = _wall_contact(i, k, Pi[k, 1], Pi[k, 0], P[k, 3], P[k, 4], P[k, 5], R - d, x,
-                                  v, omega, radius, mass, inertia, material, pairs, rolling, dt, t,
-                                  wfeat, whist, winfo, F, T)
-                seen |= b
-                over += b == 0
-        for k in range(C.shape[0]):
-            r0 = x[i, 0] - C[k, 0]
-            r1 = x[i, 1] - C[k, 1]
-            r2 = x[i, 2] - C[k, 2]
-            sa = r0 * C[k, 3] + r1 * C[k, 4] + r2 * C[k, 5]
-            if sa < 0.0 or sa > C[k, 7]:
+    R = radius[i]
+    seen = np.int64(0)
+    over = 0
+    for k in range(npl):
+        d = ((x[i, 0] - P[k, 0]) * P[k, 3] + (x[i, 1] - P[k, 1]) * P[k, 4]
+             + (x[i, 2] - P[k, 2]) * P[k, 5])
+        if d < R:
+            b = _wall_contact(i, k, Pi[k, 1], Pi[k, 0], P[k, 3], P[k, 4], P[k, 5], R - d, x,
+                              v, omega, radius, mass, inertia, material, pairs, rolling, dt, t,
+                              wfeat, whist, winfo, F, T)
+            seen |= b
+            over += b == 0
+    for k in range(C.shape[0]):
+        r0 = x[i, 0] - C[k, 0]
+        r1 = x[i, 1] - C[k, 1]
+        r2 = x[i, 2] - C[k, 2]
+        sa = r0 * C[k, 3] + r1 * C[k, 4] + r2 * C[k, 5]
+        if sa < 0.0 or sa > C[k, 7]:
+            continue
+        r0 -= sa * C[k, 3]
+        r1 -= sa * C[k, 4]
+        r2 -= sa * C[k, 5]
+        rho = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        if rho == 0.0:
+            continue
+        if Ci[k, 0] == 1:  # inside: the wall pushes towards the axis
+            delta = R - (C[k, 6] - rho)
+            sg = -1.0
+        else:
+            delta = R - (rho - C[k, 6])
+            sg = 1.0
+        if delta > 0.0:
+            b = _wall_contact(i, npl + k, Ci[k, 2], Ci[k, 1], sg * r0 / rho, sg * r1 / rho,
+                              sg * r2 / rho, delta, x, v, omega, radius, mass, inertia,
+                              material, pairs, rolling, dt, t, wfeat, whist, winfo, F, T)
+            seen |= b
+            over += b == 0
+    if nT > 0:
+        R2 = R * R
+        px, py, pz = x[i, 0], x[i, 1], x[i, 2]
+        for q in range(tstart[i], tstart[i + 1]):
+            tri = tlist[q]
+            cx, cy, cz, region = closest_on_triangle(px, py, pz, tri, V, Tv)
+            d2 = (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2
+            if d2 >= R2 or d2 == 0.0:
                 continue
-            r0 -= sa * C[k, 3]
-            r1 -= sa * C[k, 4]
-            r2 -= sa * C[k, 5]
-            rho = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-            if rho == 0.0:
+            f = triangle_feature(px, py, pz, R2, tri, region, V, Tv, Te, Ev, Es, El, Vs, Vl,
+                                 nT, nE)
+            if f < 0:
                 continue
-            if Ci[k, 0] == 1:  # inside: the wall pushes towards the axis
-                delta = R - (C[k, 6] - rho)
-                sg = -1.0
-            else:
-                delta = R - (rho - C[k, 6])
-                sg = 1.0
-            if delta > 0.0:
-                b = _wall_contact(i, npl + k, Ci[k, 2], Ci[k, 1], sg * r0 / rho, sg * r1 / rho,
-                                  sg * r2 / rho, delta, x, v, omega, radius, mass, inertia,
-                                  material, pairs, rolling, dt, t, wfeat, whist, winfo, F, T)
-                seen |= b
-                over += b == 0
-        if nT > 0:
-            R2 = R * R
-            px, py, pz = x[i, 0], x[i, 1], x[i, 2]
-            for q in range(tstart[i], tstart[i + 1]):
-                tri = tlist[q]
-                cx, cy, cz, region = closest_on_triangle(px, py, pz, tri, V, Tv)
-                d2 = (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2
-                if d2 >= R2 or d2 == 0.0:
-                    continue
-                f = triangle_feature(px, py, pz, R2, tri, region, V, Tv, Te, Ev, Es, El, Vs, Vl,
-                                     nT, nE)
-                if f < 0:
-                    continue
-                d = np.sqrt(d2)
-                b = _wall_contact(i, f0 + f, Ti[tri, 1], Ti[tri, 0], (px - cx) / d, (py - cy) / d,
-                                  (pz - cz) / d, R - d, x, v, omega, radius, mass, inertia,
-                                  material, pairs, rolling, dt, t, wfeat, whist, winfo, F, T)
-                seen |= b
-                over += b == 0
-        ne = 0
-        for s in range(MAX_WALL_CONTACTS):
-            if wfeat[i, s] >= 0 and (seen >> s) & 1 == 0:
-                _close(i, s, t, gid, wfeat, whist, winfo, ended)
-                ne += 1
-        n_end += ne
-        n_over += over
-    return n_end, n_over
+            d = np.sqrt(d2)
+            b = _wall_contact(i, f0 + f, Ti[tri, 1], Ti[tri, 0], (px - cx) / d, (py - cy) / d,
+                              (pz - cz) / d, R - d, x, v, omega, radius, mass, inertia,
+                              material, pairs, rolling, dt, t, wfeat, whist, winfo, F, T)
+            seen |= b
+            over += b == 0
+    ne = 0
+    for s in range(MAX_WALL_CONTACTS):
+        if wfeat[i, s] >= 0 and (seen >> s) & 1 == 0:
+            _close(i, s, t, gid, wfeat, whist, winfo, ended)
+            ne += 1
+    return ne, over
 
 
 @njit(cache=True)
