@@ -1,9 +1,11 @@
 r"""Contact laws: Hertz-Mindlin (no-slip) with tangential history, rolling resistance A and C.
 
-Scalar numba kernels, called per contact by the pair and wall loops; a contact is described by
-its unit normal n (pointing from the other body to this particle), the overlap δ > 0, the
-relative velocity of the contact points v_rel (this body minus the other), the effective radius
-R* and mass m*, and the pair's row of the material table.
+Pure scalar numba kernels, called per contact by the pair and wall loops: numbers in, numbers
+out (the history too), so that LLVM inlines them and the hot loops create no array views (a
+view costs an atomic reference count per contact).  A contact is described by its unit normal n
+(pointing from the other body to this particle), the overlap δ > 0, the relative velocity of
+the contact points v_rel (this body minus the other), the effective radius R* and mass m*, and
+the material pair's E*, G*, β, μs (columns of the material table).
 
 Normal (Hertz 1882; damping as in EDEM's Hertz-Mindlin, Tsuji et al. 1992 form):
     F_n = 4/3 E* sqrt(R*) δ^{3/2} - 2 sqrt(5/6) β sqrt(S_n m*) v_n,   S_n = 2 E* sqrt(R* δ).
@@ -21,21 +23,15 @@ import math
 
 from numba import njit
 
-from .materials import BETA, E_STAR, ETA_R, G_STAR, MU_R, MU_S
-
 SQRT56 = math.sqrt(5.0 / 6.0)
 ROLLING = {"none": 0, "cdt": 1, "epsd": 2}  # constant directional torque (type A), EPSD (type C)
 
 
 # --- kernels --------------------------------------------------------------------------------------------
 @njit(cache=True)
-def hertz_mindlin(nx, ny, nz, delta, vx, vy, vz, R, m, pair, dt, xi):
-    """Force on this body (Fx, Fy, Fz) and the normal force magnitude Fn >= 0; updates the
-    tangential history ``xi`` (3,) in place.  ``pair`` is the material-table row."""
-    E = pair[E_STAR]
-    G = pair[G_STAR]
-    beta = pair[BETA]
-    mu = pair[MU_S]
+def hertz_mindlin(nx, ny, nz, delta, vx, vy, vz, R, m, E, G, beta, mu, dt, x0, x1, x2):
+    """Force on this body (Fx, Fy, Fz), the normal force magnitude Fn >= 0 and the updated
+    tangential history (x0, x1, x2)."""
     sq = math.sqrt(R * delta)
     Sn = 2.0 * E * sq
     vn = vx * nx + vy * ny + vz * nz
@@ -48,7 +44,6 @@ def hertz_mindlin(nx, ny, nz, delta, vx, vy, vz, R, m, pair, dt, xi):
     ty = vy - vn * ny
     tz = vz - vn * nz
     # rotate the history onto the current tangent plane, keeping its length
-    x0, x1, x2 = xi[0], xi[1], xi[2]
     old = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
     d = x0 * nx + x1 * ny + x2 * nz
     x0 -= d * nx
@@ -80,14 +75,12 @@ def hertz_mindlin(nx, ny, nz, delta, vx, vy, vz, R, m, pair, dt, xi):
             x0 = -Fx / St
             x1 = -Fy / St
             x2 = -Fz / St
-    xi[0] = x0
-    xi[1] = x1
-    xi[2] = x2
-    return Fn * nx + Fx, Fn * ny + Fy, Fn * nz + Fz, Fn
+    return Fn * nx + Fx, Fn * ny + Fy, Fn * nz + Fz, Fn, x0, x1, x2
 
 
 @njit(cache=True)
-def rolling_torque(model, nx, ny, nz, wx, wy, wz, R, Fn, delta, I_eff, pair, dt, mr):
+def rolling_torque(model, nx, ny, nz, wx, wy, wz, R, Fn, delta, I_eff, E, mu_r, eta_r, dt, m0, m1,
+                   m2):
     """Rolling-resistance torque on this body for relative angular velocity w (this minus other).
 
     model 1, constant directional torque (type A; Zhou et al. 1999, Physica A 269:536):
@@ -95,9 +88,10 @@ def rolling_torque(model, nx, ny, nz, wx, wy, wz, R, Fn, delta, I_eff, pair, dt,
     model 2, elastic-plastic spring-dashpot (type C, EPSD; Ai, Chen, Rotter & Ooi 2011, Powder
     Technol. 206:269, eqs. 13-17): k_r = 2.25 (2 E* sqrt(R* δ)) μr² R*², M^k += -k_r ω dt capped at
     μr R* Fn, plus damping -η_r 2 sqrt(I_eff k_r) ω while the spring is below the cap;
-    ``mr`` (3,) holds M^k and is rotated onto the contact plane.
+    (m0, m1, m2) is M^k, rotated onto the contact plane.
+
+    Returns the torque and the updated (m0, m1, m2).
     """
-    mu_r = pair[MU_R]
     # rolling part of the relative angular velocity (twisting about n is not resisted here)
     wn = wx * nx + wy * ny + wz * nz
     rx = wx - wn * nx
@@ -106,12 +100,11 @@ def rolling_torque(model, nx, ny, nz, wx, wy, wz, R, Fn, delta, I_eff, pair, dt,
     if model == 1:
         w = math.sqrt(rx * rx + ry * ry + rz * rz)
         if w == 0.0:
-            return 0.0, 0.0, 0.0
+            return 0.0, 0.0, 0.0, m0, m1, m2
         s = -mu_r * R * Fn / w
-        return s * rx, s * ry, s * rz
+        return s * rx, s * ry, s * rz, m0, m1, m2
     # EPSD
-    kr = 2.25 * (2.0 * pair[E_STAR] * math.sqrt(R * delta)) * mu_r * mu_r * R * R
-    m0, m1, m2 = mr[0], mr[1], mr[2]
+    kr = 2.25 * (2.0 * E * math.sqrt(R * delta)) * mu_r * mu_r * R * R
     d = m0 * nx + m1 * ny + m2 * nz
     m0 -= d * nx
     m1 -= d * ny
@@ -127,10 +120,7 @@ def rolling_torque(model, nx, ny, nz, wx, wy, wz, R, Fn, delta, I_eff, pair, dt,
         m0 *= s
         m1 *= s
         m2 *= s
-    mr[0] = m0
-    mr[1] = m1
-    mr[2] = m2
     if full:
-        return m0, m1, m2
-    cr = pair[ETA_R] * 2.0 * math.sqrt(I_eff * kr)
-    return m0 - cr * rx, m1 - cr * ry, m2 - cr * rz
+        return m0, m1, m2, m0, m1, m2
+    cr = eta_r * 2.0 * math.sqrt(I_eff * kr)
+    return m0 - cr * rx, m1 - cr * ry, m2 - cr * rz, m0, m1, m2

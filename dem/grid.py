@@ -171,14 +171,3 @@ def restore_history(start, nbr, gid, n, keys, flip, vals, hist):
             else:
                 for c in range(hist.shape[1]):
                     hist[k, c] = 0.0
-
-
-@njit(cache=True)
-def max_displacement_sq(x, x_ref, n):
-    m = 0.0
-    for i in range(n):
-        d0 = x[i, 0] - x_ref[i, 0]
-        d1 = x[i, 1] - x_ref[i, 1]
-        d2 = x[i, 2] - x_ref[i, 2]
-        m = max(m, d0 * d0 + d1 * d1 + d2 * d2)
-    return m

@@ -33,7 +33,16 @@ def kick(v, omega, F, T, mass, inertia, n, h, gravity, has_ext, ext_F, ext_T, be
 
 
 @njit(cache=True, parallel=True)
-def drift(x, v, n, dt):
+def drift(x, v, n, dt, x_ref, limit2):
+    """x += dt v; returns how many particles are now farther than sqrt(limit2) from x_ref (the
+    positions of the last neighbour-list build)."""
+    moved = 0
     for i in prange(n):
+        d2 = 0.0
         for d in range(3):
             x[i, d] += dt * v[i, d]
+            e = x[i, d] - x_ref[i, d]
+            d2 += e * e
+        if d2 > limit2:
+            moved += 1
+    return moved

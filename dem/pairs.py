@@ -1,9 +1,10 @@
 """Particle-particle contact forces over the half neighbour list.
 
-Each pair is evaluated once (Newton's third law).  The particles are split into ``nchunk``
-contiguous ranges, one per thread; a range writes its forces into its own buffer, and the
-buffers are summed afterwards.  The result is therefore the same for the same thread count,
-run after run (no atomics, no race).
+Each pair is evaluated once (Newton's third law).  The particles (sorted by cell) are split into
+``nchunk`` contiguous ranges, one per thread.  A range writes the forces of its own particles
+straight into F and T; the reaction on a partner j beyond its range (j > i always, and close in
+index because the order is spatial) goes into the range's small spill buffer, which is added
+after all ranges are done.  Same thread count, same result, run after run: no atomics, no race.
 """
 
 from __future__ import annotations
@@ -14,24 +15,48 @@ import numpy as np
 from numba import njit, prange
 
 from .contact import hertz_mindlin, rolling_torque
+from .materials import BETA, E_STAR, ETA_R, G_STAR, MU_R, MU_S
+
+
+def chunk_bounds(n: int, nchunk: int) -> np.ndarray:
+    return np.array([c * n // nchunk for c in range(nchunk + 1)], dtype=np.int64)
+
+
+@njit(cache=True)
+def spill_sizes(start, nbr, bounds):
+    """Rows beyond each range that its pairs reach (j - end of range + 1, at least 0)."""
+    nchunk = len(bounds) - 1
+    out = np.zeros(nchunk, dtype=np.int64)
+    for c in range(nchunk):
+        hi = bounds[c + 1]
+        m = hi
+        for i in range(bounds[c], hi):
+            for k in range(start[i], start[i + 1]):
+                if nbr[k] >= m:
+                    m = nbr[k] + 1
+        out[c] = m - hi
+    return out
 
 
 @njit(cache=True, parallel=True)
 def pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, hist, pairs,
-                rolling, dt, Fbuf, Tbuf):
-    """Contact forces and torques of all list pairs into the per-chunk buffers (zeroed here);
-    ``hist`` rows of pairs out of contact are reset.  Returns the number of contacts."""
-    nchunk = Fbuf.shape[0]
+                rolling, dt, bounds, spill, Fs, Ts, F, T):
+    """Set F, T to the contact forces and torques of all list pairs (walls, gravity and fluid
+    forces are added later); ``hist`` rows of pairs out of contact are reset.  Returns the
+    number of contacts."""
+    nchunk = len(bounds) - 1
     contacts = 0
     for c in prange(nchunk):
-        Fb = Fbuf[c]
-        Tb = Tbuf[c]
-        for i in range(n):
+        i0 = bounds[c]
+        i1 = bounds[c + 1]
+        for i in range(i0, i1):
             for d in range(3):
-                Fb[i, d] = 0.0
-                Tb[i, d] = 0.0
-        i0 = c * n // nchunk
-        i1 = (c + 1) * n // nchunk
+                F[i, d] = 0.0
+                T[i, d] = 0.0
+        for r in range(spill[c]):
+            for d in range(3):
+                Fs[c, r, d] = 0.0
+                Ts[c, r, d] = 0.0
         nc = 0
         for i in range(i0, i1):
             Ri = radius[i]
@@ -60,57 +85,57 @@ def pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, his
                 vx = v[i, 0] - v[j, 0] - (sy * nz - sz * ny)
                 vy = v[i, 1] - v[j, 1] - (sz * nx - sx * nz)
                 vz = v[i, 2] - v[j, 2] - (sx * ny - sy * nx)
-                pair = pairs[material[i], material[j]]
-                fx, fy, fz, fn = hertz_mindlin(nx, ny, nz, delta, vx, vy, vz, Reff, meff, pair,
-                                               dt, hist[k, 0:3])
-                Fb[i, 0] += fx
-                Fb[i, 1] += fy
-                Fb[i, 2] += fz
-                Fb[j, 0] -= fx
-                Fb[j, 1] -= fy
-                Fb[j, 2] -= fz
+                a, b = material[i], material[j]
+                fx, fy, fz, fn, h0, h1, h2 = hertz_mindlin(
+                    nx, ny, nz, delta, vx, vy, vz, Reff, meff, pairs[a, b, E_STAR],
+                    pairs[a, b, G_STAR], pairs[a, b, BETA], pairs[a, b, MU_S], dt, hist[k, 0],
+                    hist[k, 1], hist[k, 2])
+                hist[k, 0] = h0
+                hist[k, 1] = h1
+                hist[k, 2] = h2
                 # the tangential force acts at the contact point: torque -R n x F_t on both
                 gx, gy, gz = fx - fn * nx, fy - fn * ny, fz - fn * nz
                 cx = ny * gz - nz * gy
                 cy = nz * gx - nx * gz
                 cz = nx * gy - ny * gx
-                Tb[i, 0] -= Ri * cx
-                Tb[i, 1] -= Ri * cy
-                Tb[i, 2] -= Ri * cz
-                Tb[j, 0] -= Rj * cx
-                Tb[j, 1] -= Rj * cy
-                Tb[j, 2] -= Rj * cz
+                mx = my = mz = 0.0
                 if rolling > 0:
                     ii = inertia[i] + mass[i] * Ri * Ri
                     ij = inertia[j] + mass[j] * Rj * Rj
-                    mx, my, mz = rolling_torque(
+                    mx, my, mz, h0, h1, h2 = rolling_torque(
                         rolling, nx, ny, nz, omega[i, 0] - omega[j, 0],
                         omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2], Reff, fn, delta,
-                        ii * ij / (ii + ij), pair, dt, hist[k, 3:6])
-                    Tb[i, 0] += mx
-                    Tb[i, 1] += my
-                    Tb[i, 2] += mz
-                    Tb[j, 0] -= mx
-                    Tb[j, 1] -= my
-                    Tb[j, 2] -= mz
+                        ii * ij / (ii + ij), pairs[a, b, E_STAR], pairs[a, b, MU_R],
+                        pairs[a, b, ETA_R], dt, hist[k, 3], hist[k, 4], hist[k, 5])
+                    hist[k, 3] = h0
+                    hist[k, 4] = h1
+                    hist[k, 5] = h2
+                F[i, 0] += fx
+                F[i, 1] += fy
+                F[i, 2] += fz
+                T[i, 0] += mx - Ri * cx
+                T[i, 1] += my - Ri * cy
+                T[i, 2] += mz - Ri * cz
+                if j < i1:
+                    F[j, 0] -= fx
+                    F[j, 1] -= fy
+                    F[j, 2] -= fz
+                    T[j, 0] -= mx + Rj * cx
+                    T[j, 1] -= my + Rj * cy
+                    T[j, 2] -= mz + Rj * cz
+                else:
+                    r = j - i1
+                    Fs[c, r, 0] -= fx
+                    Fs[c, r, 1] -= fy
+                    Fs[c, r, 2] -= fz
+                    Ts[c, r, 0] -= mx + Rj * cx
+                    Ts[c, r, 1] -= my + Rj * cy
+                    Ts[c, r, 2] -= mz + Rj * cz
         contacts += nc
+    for c in range(nchunk):  # after every range is done: add the spilled reactions
+        i1 = bounds[c + 1]
+        for r in range(spill[c]):
+            for d in range(3):
+                F[i1 + r, d] += Fs[c, r, d]
+                T[i1 + r, d] += Ts[c, r, d]
     return contacts
-
-
-@njit(cache=True, parallel=True)
-def reduce_chunks(Fbuf, Tbuf, n, F, T):
-    """F, T = sum of the chunk buffers."""
-    nchunk = Fbuf.shape[0]
-    for i in prange(n):
-        for d in range(3):
-            f = 0.0
-            t = 0.0
-            for c in range(nchunk):
-                f += Fbuf[c, i, d]
-                t += Tbuf[c, i, d]
-            F[i, d] = f
-            T[i, d] = t
-
-
-def allocate_buffers(nchunk: int, capacity: int):
-    return np.zeros((nchunk, capacity, 3)), np.zeros((nchunk, capacity, 3))

@@ -19,10 +19,10 @@ from .contact import ROLLING
 from .errors import DEMError
 from .integrate import drift, kick
 from .materials import MaterialTable
-from .pairs import allocate_buffers, pair_forces, reduce_chunks
+from .pairs import chunk_bounds, pair_forces, spill_sizes
 from .particles import ParticleSet
 from .walls import (MAX_WALL_CONTACTS, N_INFO, N_RECORD, RECORD_COLUMNS, Walls, collect_records,
-                    triangle_candidates, wall_forces)
+                    near_walls, triangle_candidates, wall_forces)
 
 REBUILD, GROW_RECORDS, DONE = 1, 2, 0
 
@@ -41,9 +41,9 @@ class External:
 
 @njit(cache=True)
 def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, material, gid, alive, n,
-             x_ref, half_skin2, start, nbr, hist, pairs, rolling, geom, tstart, tlist, outlets,
-             gravity, F, T, Fbuf, Tbuf, wfeat, whist, winfo, ended, records, n_rec, has_ext, ext_F,
-             ext_T, beta, u_fluid):
+             x_ref, half_skin2, start, nbr, hist, pairs, rolling, bounds, spill, Fs, Ts, geom,
+             near, tstart, tlist, outlets, gravity, F, T, wfeat, whist, winfo, ended, records,
+             n_rec, has_ext, ext_F, ext_T, beta, u_fluid):
     """Steps until done, or a rebuild is due (status 1: the step's kick and drift are done), or
     the record buffer may overflow (status 2, after a completed step)."""
     steps = 0
@@ -52,7 +52,7 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
         if not resume:
             kick(v, omega, F, T, mass, inertia, n, 0.5 * dt, gravity, has_ext, ext_F, ext_T, beta,
                  u_fluid)
-            drift(x, v, n, dt)
+            moved = drift(x, v, n, dt, x_ref, half_skin2)
             gone = 0
             for k in range(outlets.shape[0]):
                 for i in range(n):
@@ -61,24 +61,23 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
                                      + (x[i, 2] - outlets[k, 2]) * outlets[k, 5]) < 0.0:
                         alive[i] = False
                         gone += 1
-            if gone > 0 or grid.max_displacement_sq(x, x_ref, n) > half_skin2:
+            if gone > 0 or moved > 0:
                 return steps, t, n_rec, n_over, REBUILD
         resume = False
         t += dt
         pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, hist, pairs,
-                    rolling, dt, Fbuf, Tbuf)
-        reduce_chunks(Fbuf, Tbuf, n, F, T)
-        if geom[0].shape[0] + geom[2].shape[0] + geom[5].shape[0] > 0:
-            n_end, over = wall_forces(x, v, omega, radius, mass, inertia, material, gid, n, geom,
-                                      tstart, tlist, pairs, rolling, dt, t, wfeat, whist, winfo,
-                                      ended, F, T)
+                    rolling, dt, bounds, spill, Fs, Ts, F, T)
+        if near.shape[0] > 0:
+            n_end, over = wall_forces(x, v, omega, radius, mass, inertia, material, gid, near,
+                                      geom, tstart, tlist, pairs, rolling, dt, t, wfeat, whist,
+                                      winfo, ended, F, T)
             n_over += over
             if n_end > 0:
-                n_rec = collect_records(ended, n, records, n_rec)
+                n_rec = collect_records(ended, near, records, n_rec)
         kick(v, omega, F, T, mass, inertia, n, 0.5 * dt, gravity, has_ext, ext_F, ext_T, beta,
              u_fluid)
         steps += 1
-        if n_rec + n * MAX_WALL_CONTACTS > records.shape[0]:
+        if n_rec + near.shape[0] * MAX_WALL_CONTACTS > records.shape[0]:
             return steps, t, n_rec, n_over, GROW_RECORDS
     return steps, t, n_rec, n_over, DONE
 
@@ -125,6 +124,7 @@ class DEMSolver:
         self.P, self.Pi, self.C, self.Ci = self.geom[:4]
         self.tstart = np.zeros(1, dtype=np.int64)
         self.tlist = np.zeros(0, dtype=np.int64)
+        self.near = np.zeros(0, dtype=np.int64)
         self.t = 0.0
         self.step_count = 0
         self.removed = 0
@@ -153,7 +153,6 @@ class DEMSolver:
             n = self._n_list
             for new, o in zip((self.F, self.T, self.wfeat, self.whist, self.winfo), old):
                 new[:n] = o[:n]
-        self.Fbuf, self.Tbuf = allocate_buffers(self.threads, cap)
         self._cap = cap
 
     _n_list = 0  # particles covered by the current neighbour list
@@ -221,9 +220,24 @@ class DEMSolver:
         if len(self.geom[5]):
             self.tstart, self.tlist = triangle_candidates(ps.x, ps.radius, m, self.geom[4],
                                                           self.geom[5], skin)
+        self.near = near_walls(ps.x, ps.radius, m, self.geom, self.tstart, skin)
+        self.bounds = chunk_bounds(m, self.threads)
+        self.spill = spill_sizes(self.start, self.nbr, self.bounds)
+        ns = max(1, int(self.spill.max()) if len(self.spill) else 1)
+        self.Fs = np.zeros((self.threads, ns, 3))
+        self.Ts = np.zeros((self.threads, ns, 3))
         self.x_ref[:m] = ps.x[:m]
         self._n_list = m
         self.rebuilds += 1
+        self._reserve_records()
+
+    def _reserve_records(self) -> None:
+        """Room for one step's worth of closing contacts (the segment checks it every step)."""
+        need = self.n_records + 2 * len(self.near) * MAX_WALL_CONTACTS
+        if need > len(self.records):
+            grown = np.zeros((max(need, 2 * len(self.records)), N_RECORD))
+            grown[: self.n_records] = self.records[: self.n_records]
+            self.records = grown
 
     # --- stepping -----------------------------------------------------------------------------------
     def advance(self, n_steps: int, dt: float, external: External | None = None,
@@ -252,9 +266,10 @@ class DEMSolver:
             steps, self.t, self.n_records, over, status = _segment(
                 n_steps - done, dt, self.t, resume, ps.x, ps.v, ps.omega, ps.radius, ps.mass,
                 ps.inertia, ps.material, ps.gid, ps.alive, ps.n, self.x_ref, half_skin2,
-                self.start, self.nbr, self.hist, self.materials.pairs, self.rolling, self.geom,
-                self.tstart, self.tlist, self.outlets, self.gravity, self.F, self.T, self.Fbuf,
-                self.Tbuf, self.wfeat, self.whist, self.winfo, self.ended, self.records,
+                self.start, self.nbr, self.hist, self.materials.pairs, self.rolling, self.bounds,
+                self.spill, self.Fs, self.Ts, self.geom, self.near, self.tstart, self.tlist,
+                self.outlets, self.gravity, self.F, self.T, self.wfeat, self.whist, self.winfo,
+                self.ended, self.records,
                 self.n_records, has_ext, *ext)
             done += steps
             self.contact_overflows += over
@@ -266,7 +281,7 @@ class DEMSolver:
                 self._rebuild()
                 resume = True
             elif status == GROW_RECORDS:
-                self.records = np.concatenate([self.records, np.zeros_like(self.records)])
+                self._reserve_records()
         self.step_count += n_steps
         self._forces_current = True
 
@@ -283,18 +298,21 @@ class DEMSolver:
         n = ps.n
         pair_forces(ps.x, ps.v, ps.omega, ps.radius, ps.mass, ps.inertia, ps.material, n,
                     self.start, self.nbr, self.hist, self.materials.pairs, self.rolling, 0.0,
-                    self.Fbuf, self.Tbuf)
-        reduce_chunks(self.Fbuf, self.Tbuf, n, self.F, self.T)
-        if len(self.P) + len(self.C) + len(self.geom[5]) > 0:
+                    self.bounds, self.spill, self.Fs, self.Ts, self.F, self.T)
+        if len(self.near):
             wall_forces(ps.x, ps.v, ps.omega, ps.radius, ps.mass, ps.inertia, ps.material, ps.gid,
-                        n, self.geom, self.tstart, self.tlist, self.materials.pairs, self.rolling,
+                        self.near, self.geom, self.tstart, self.tlist, self.materials.pairs,
+                        self.rolling,
                         0.0, self.t, self.wfeat, self.whist, self.winfo, self.ended, self.F, self.T)
-            self.n_records = collect_records(self.ended, n, self.records, self.n_records)
+            self.n_records = collect_records(self.ended, self.near, self.records,
+                                             self.n_records)
         self._forces_current = True
 
     # --- checkpoint -----------------------------------------------------------------------------------
-    _STATE = ("start", "nbr", "hist", "tstart", "tlist", "x_ref", "F", "T", "wfeat", "whist",
-              "winfo")
+    _STATE = ("start", "nbr", "hist", "tstart", "tlist", "near", "bounds", "spill", "x_ref", "F",
+              "T", "wfeat", "whist", "winfo")
+
+    _PER_PARTICLE = ("x_ref", "F", "T", "wfeat", "whist", "winfo")
 
     def state(self) -> dict:
         """Everything that evolves, as arrays: restoring it continues the run bitwise."""
@@ -302,7 +320,7 @@ class DEMSolver:
         d = {f"p_{k}": v for k, v in self.particles.state().items()}
         for k in self._STATE:
             a = getattr(self, k)
-            d[k] = a[:n].copy() if k in ("x_ref", "F", "T", "wfeat", "whist", "winfo") else a.copy()
+            d[k] = a[:n].copy() if k in self._PER_PARTICLE else a.copy()
         d["records"] = self.records[: self.n_records].copy()
         d["scalars"] = np.array([self.t, self.step_count, self.removed, self.rebuilds,
                                  self.contact_overflows, self._n_list, self._skin,
@@ -326,13 +344,17 @@ class DEMSolver:
         self._allocate(self.particles.capacity)
         n = self.particles.n
         for k in self._STATE:
-            if k in ("start", "nbr", "hist", "tstart", "tlist"):
+            if k in ("start", "nbr", "hist", "tstart", "tlist", "near", "bounds", "spill"):
                 setattr(self, k, d[k].copy())
             else:
                 getattr(self, k)[:n] = d[k]
         self.records = np.zeros((max(1024, 2 * len(d["records"])), N_RECORD))
         self.records[: len(d["records"])] = d["records"]
         self.n_records = len(d["records"])
+        self._reserve_records()
+        ns = max(1, int(self.spill.max()) if len(self.spill) else 1)
+        self.Fs = np.zeros((self.threads, ns, 3))
+        self.Ts = np.zeros((self.threads, ns, 3))
         (self.t, steps, removed, rebuilds, over, n_list, self._skin,
          fc) = d["scalars"].tolist()
         self.step_count, self.removed, self.rebuilds = int(steps), int(removed), int(rebuilds)

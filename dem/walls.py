@@ -159,6 +159,7 @@ def read_stl(path: str):
 from numba import njit, prange  # noqa: E402
 
 from .contact import hertz_mindlin, rolling_torque  # noqa: E402
+from .materials import BETA, E_STAR, ETA_R, G_STAR, MU_R, MU_S  # noqa: E402
 
 
 @njit(cache=True)
@@ -189,7 +190,7 @@ def _wall_contact(i, f, tag, mat_w, nx, ny, nz, delta, x, v, omega, radius, mass
     vx = v[i, 0] - R * (wy * nz - wz * ny)
     vy = v[i, 1] - R * (wz * nx - wx * nz)
     vz = v[i, 2] - R * (wx * ny - wy * nx)
-    pair = pairs[material[i], mat_w]
+    a = material[i]
     if new and s >= 0:
         wfeat[i, s] = f
         for c in range(6):
@@ -204,8 +205,10 @@ def _wall_contact(i, f, tag, mat_w, nx, ny, nz, delta, x, v, omega, radius, mass
         winfo[i, s, I_VT] = np.sqrt(tx * tx + ty * ty + tz * tz)
         winfo[i, s, I_FMAX] = 0.0
         winfo[i, s, I_TAG] = tag
-    fx, fy, fz, fn = hertz_mindlin(nx, ny, nz, delta, vx, vy, vz, R, mass[i], pair, dt,
-                                   whist[i, row, 0:3])
+    h = whist[i, row]
+    fx, fy, fz, fn, h[0], h[1], h[2] = hertz_mindlin(
+        nx, ny, nz, delta, vx, vy, vz, R, mass[i], pairs[a, mat_w, E_STAR], pairs[a, mat_w, G_STAR],
+        pairs[a, mat_w, BETA], pairs[a, mat_w, MU_S], dt, h[0], h[1], h[2])
     F[i, 0] += fx
     F[i, 1] += fy
     F[i, 2] += fz
@@ -216,8 +219,9 @@ def _wall_contact(i, f, tag, mat_w, nx, ny, nz, delta, x, v, omega, radius, mass
     T[i, 2] += -R * (nx * gy - ny * gx)
     if rolling > 0:
         ieff = inertia[i] + mass[i] * R * R
-        mx, my, mz = rolling_torque(rolling, nx, ny, nz, wx, wy, wz, R, fn, delta, ieff, pair, dt,
-                                    whist[i, row, 3:6])
+        mx, my, mz, h[3], h[4], h[5] = rolling_torque(
+            rolling, nx, ny, nz, wx, wy, wz, R, fn, delta, ieff, pairs[a, mat_w, E_STAR],
+            pairs[a, mat_w, MU_R], pairs[a, mat_w, ETA_R], dt, h[3], h[4], h[5])
         T[i, 0] += mx
         T[i, 1] += my
         T[i, 2] += mz
@@ -229,93 +233,130 @@ def _wall_contact(i, f, tag, mat_w, nx, ny, nz, delta, x, v, omega, radius, mass
 
 
 @njit(cache=True, parallel=True)
-def wall_forces(x, v, omega, radius, mass, inertia, material, gid, n, geom, tstart, tlist, pairs,
-                rolling, dt, t, wfeat, whist, winfo, ended, F, T):
-    """Add wall contact forces to F, T; closes ended contacts into ``ended`` (gid column >= 0).
-    ``geom`` is :meth:`Walls.arrays`; ``tstart``/``tlist`` the candidate triangles per particle.
+def wall_forces(x, v, omega, radius, mass, inertia, material, gid, near, geom, tstart, tlist,
+                pairs, rolling, dt, t, wfeat, whist, winfo, ended, F, T):
+    """Add wall contact forces to F, T of the particles ``near`` walls; closes ended contacts
+    into ``ended`` (gid column >= 0).  ``geom`` is :meth:`Walls.arrays`; ``tstart``/``tlist``
+    the candidate triangles per particle.
 
     Returns (number of contacts ended, number of contacts without a free slot)."""
+    # Chunks, not particles, are the parallel items: a call per particle costs more than its
+    # work (argument increfs), and numba 0.68 parfors fail on the body inlined under prange.
+    nq = near.shape[0]
+    nc = min(nq, 64)
     n_end = 0
     n_over = 0
-    for i in prange(n):
-        ne, over = _walls_of(i, x, v, omega, radius, mass, inertia, material, gid, geom, tstart,
-                             tlist, pairs, rolling, dt, t, wfeat, whist, winfo, ended, F, T)
+    for c in prange(nc):
+        ne, over = _walls_chunk(c * nq // nc, (c + 1) * nq // nc, near, x, v, omega, radius, mass,
+                                inertia, material, gid, geom, tstart, tlist, pairs, rolling, dt,
+                                t, wfeat, whist, winfo, ended, F, T)
         n_end += ne
         n_over += over
     return n_end, n_over
 
 
 @njit(cache=True)
-def _walls_of(i, x, v, omega, radius, mass, inertia, material, gid, geom, tstart, tlist, pairs,
-              rolling, dt, t, wfeat, whist, winfo, ended, F, T):
-    """All wall contacts of particle i (the body of :func:`wall_forces`)."""
+def _walls_chunk(lo, hi, near, x, v, omega, radius, mass, inertia, material, gid, geom, tstart,
+                 tlist, pairs, rolling, dt, t, wfeat, whist, winfo, ended, F, T):
+    """All wall contacts of the particles near[lo:hi]: (contacts ended, without a free slot)."""
     P, Pi, C, Ci, V, Tv, Te, Ti, Ev, Es, El, Vs, Vl = geom
     npl = P.shape[0]
     f0 = npl + C.shape[0]  # first face feature id
     nT = Tv.shape[0]
     nE = Ev.shape[0]
-    R = radius[i]
-    seen = np.int64(0)
-    over = 0
-    for k in range(npl):
-        d = ((x[i, 0] - P[k, 0]) * P[k, 3] + (x[i, 1] - P[k, 1]) * P[k, 4]
-             + (x[i, 2] - P[k, 2]) * P[k, 5])
-        if d < R:
-            b = _wall_contact(i, k, Pi[k, 1], Pi[k, 0], P[k, 3], P[k, 4], P[k, 5], R - d, x,
-                              v, omega, radius, mass, inertia, material, pairs, rolling, dt, t,
-                              wfeat, whist, winfo, F, T)
-            seen |= b
-            over += b == 0
-    for k in range(C.shape[0]):
-        r0 = x[i, 0] - C[k, 0]
-        r1 = x[i, 1] - C[k, 1]
-        r2 = x[i, 2] - C[k, 2]
-        sa = r0 * C[k, 3] + r1 * C[k, 4] + r2 * C[k, 5]
-        if sa < 0.0 or sa > C[k, 7]:
-            continue
-        r0 -= sa * C[k, 3]
-        r1 -= sa * C[k, 4]
-        r2 -= sa * C[k, 5]
-        rho = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-        if rho == 0.0:
-            continue
-        if Ci[k, 0] == 1:  # inside: the wall pushes towards the axis
-            delta = R - (C[k, 6] - rho)
-            sg = -1.0
-        else:
-            delta = R - (rho - C[k, 6])
-            sg = 1.0
-        if delta > 0.0:
-            b = _wall_contact(i, npl + k, Ci[k, 2], Ci[k, 1], sg * r0 / rho, sg * r1 / rho,
-                              sg * r2 / rho, delta, x, v, omega, radius, mass, inertia,
-                              material, pairs, rolling, dt, t, wfeat, whist, winfo, F, T)
-            seen |= b
-            over += b == 0
-    if nT > 0:
-        R2 = R * R
-        px, py, pz = x[i, 0], x[i, 1], x[i, 2]
-        for q in range(tstart[i], tstart[i + 1]):
-            tri = tlist[q]
-            cx, cy, cz, region = closest_on_triangle(px, py, pz, tri, V, Tv)
-            d2 = (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2
-            if d2 >= R2 or d2 == 0.0:
+    n_end = 0
+    n_over = 0
+    for q in range(lo, hi):
+        i = near[q]
+        R = radius[i]
+        seen = np.int64(0)
+        for k in range(npl):
+            d = ((x[i, 0] - P[k, 0]) * P[k, 3] + (x[i, 1] - P[k, 1]) * P[k, 4]
+                 + (x[i, 2] - P[k, 2]) * P[k, 5])
+            if d < R:
+                b = _wall_contact(i, k, Pi[k, 1], Pi[k, 0], P[k, 3], P[k, 4], P[k, 5], R - d, x,
+                                  v, omega, radius, mass, inertia, material, pairs, rolling, dt, t,
+                                  wfeat, whist, winfo, F, T)
+                seen |= b
+                n_over += b == 0
+        for k in range(C.shape[0]):
+            r0 = x[i, 0] - C[k, 0]
+            r1 = x[i, 1] - C[k, 1]
+            r2 = x[i, 2] - C[k, 2]
+            sa = r0 * C[k, 3] + r1 * C[k, 4] + r2 * C[k, 5]
+            if sa < 0.0 or sa > C[k, 7]:
                 continue
-            f = triangle_feature(px, py, pz, R2, tri, region, V, Tv, Te, Ev, Es, El, Vs, Vl,
-                                 nT, nE)
-            if f < 0:
+            r0 -= sa * C[k, 3]
+            r1 -= sa * C[k, 4]
+            r2 -= sa * C[k, 5]
+            rho = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+            if rho == 0.0:
                 continue
-            d = np.sqrt(d2)
-            b = _wall_contact(i, f0 + f, Ti[tri, 1], Ti[tri, 0], (px - cx) / d, (py - cy) / d,
-                              (pz - cz) / d, R - d, x, v, omega, radius, mass, inertia,
-                              material, pairs, rolling, dt, t, wfeat, whist, winfo, F, T)
-            seen |= b
-            over += b == 0
-    ne = 0
-    for s in range(MAX_WALL_CONTACTS):
-        if wfeat[i, s] >= 0 and (seen >> s) & 1 == 0:
-            _close(i, s, t, gid, wfeat, whist, winfo, ended)
-            ne += 1
-    return ne, over
+            if Ci[k, 0] == 1:  # inside: the wall pushes towards the axis
+                delta = R - (C[k, 6] - rho)
+                sg = -1.0
+            else:
+                delta = R - (rho - C[k, 6])
+                sg = 1.0
+            if delta > 0.0:
+                b = _wall_contact(i, npl + k, Ci[k, 2], Ci[k, 1], sg * r0 / rho, sg * r1 / rho,
+                                  sg * r2 / rho, delta, x, v, omega, radius, mass, inertia,
+                                  material, pairs, rolling, dt, t, wfeat, whist, winfo, F, T)
+                seen |= b
+                n_over += b == 0
+        if nT > 0:
+            R2 = R * R
+            px, py, pz = x[i, 0], x[i, 1], x[i, 2]
+            for p in range(tstart[i], tstart[i + 1]):
+                tri = tlist[p]
+                cx, cy, cz, region = closest_on_triangle(px, py, pz, tri, V, Tv)
+                d2 = (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2
+                if d2 >= R2 or d2 == 0.0:
+                    continue
+                f = triangle_feature(px, py, pz, R2, tri, region, V, Tv, Te, Ev, Es, El, Vs, Vl,
+                                     nT, nE)
+                if f < 0:
+                    continue
+                d = np.sqrt(d2)
+                b = _wall_contact(i, f0 + f, Ti[tri, 1], Ti[tri, 0], (px - cx) / d, (py - cy) / d,
+                                  (pz - cz) / d, R - d, x, v, omega, radius, mass, inertia,
+                                  material, pairs, rolling, dt, t, wfeat, whist, winfo, F, T)
+                seen |= b
+                n_over += b == 0
+        for s in range(MAX_WALL_CONTACTS):
+            if wfeat[i, s] >= 0 and (seen >> s) & 1 == 0:
+                _close(i, s, t, gid, wfeat, whist, winfo, ended)
+                n_end += 1
+    return n_end, n_over
+
+
+@njit(cache=True, parallel=True)
+def near_walls(x, radius, n, geom, tstart, reach):
+    """Particles within R + reach of a plane or cylinder, or with candidate triangles: the only
+    ones that can touch a wall before the next neighbour-list rebuild."""
+    P, C = geom[0], geom[2]
+    nT = geom[5].shape[0]
+    flag = np.zeros(n, dtype=np.bool_)
+    for i in prange(n):
+        r = radius[i] + reach
+        hit = nT > 0 and tstart[i + 1] > tstart[i]
+        for k in range(P.shape[0]):
+            d = ((x[i, 0] - P[k, 0]) * P[k, 3] + (x[i, 1] - P[k, 1]) * P[k, 4]
+                 + (x[i, 2] - P[k, 2]) * P[k, 5])
+            if d < r:
+                hit = True
+        for k in range(C.shape[0]):
+            r0 = x[i, 0] - C[k, 0]
+            r1 = x[i, 1] - C[k, 1]
+            r2 = x[i, 2] - C[k, 2]
+            sa = r0 * C[k, 3] + r1 * C[k, 4] + r2 * C[k, 5]
+            if sa < -r or sa > C[k, 7] + r:
+                continue
+            rho = np.sqrt(max(r0 * r0 + r1 * r1 + r2 * r2 - sa * sa, 0.0))
+            if abs(rho - C[k, 6]) < r:
+                hit = True
+        flag[i] = hit
+    return np.nonzero(flag)[0].astype(np.int64)
 
 
 @njit(cache=True)
@@ -338,10 +379,11 @@ def _close(i, s, t, gid, wfeat, whist, winfo, ended):
 
 
 @njit(cache=True)
-def collect_records(ended, n, records, n_rec):
-    """Move closed contacts from ``ended`` into ``records`` from row ``n_rec``; returns the new
-    count (the caller keeps ``records`` large enough: at most n * MAX_WALL_CONTACTS per step)."""
-    for i in range(n):
+def collect_records(ended, near, records, n_rec):
+    """Move closed contacts of the particles ``near`` walls (the only ones with wall contacts)
+    from ``ended`` into ``records`` from row ``n_rec``; returns the new count (the caller keeps
+    ``records`` large enough: at most len(near) * MAX_WALL_CONTACTS per step)."""
+    for i in near:
         for s in range(MAX_WALL_CONTACTS):
             if ended[i, s, 9] >= 0:
                 records[n_rec] = ended[i, s]
