@@ -27,9 +27,11 @@ test-latest: setup
 
 bench: setup
 	$(PY) benchmarks/fluid_dfg.py
+	$(PY) benchmarks/dem_peer.py
 
 bench-quick: setup
 	$(PY) benchmarks/fluid_dfg.py --quick
+	$(PY) benchmarks/dem_peer.py --quick
 
 clean:
 	rm -rf results .venv-latest

@@ -6,7 +6,9 @@ of about 0.05 m/s; (b) dense: that state settled under gravity into a bed (by va
 settled state is cached under benchmarks/results/states/).  Each state is written in LIGGGHTS
 ``read_data`` format too; both codes run the same number of steps from it: LIGGGHTS on 1 and 2
 MPI ranks, vansdem on both cores (numba threads).  The timed part is the run only: LIGGGHTS'
-"Loop time", vansdem's ``advance`` after a warm-up that compiles the kernels.
+"Loop time", vansdem's ``advance`` after a warm-up that compiles the kernels.  Each run is
+repeated (--repeat, default 3) and the best time kept: on a shared 2-core virtual machine the
+spread between repeats is 10-30 %, far more than the differences being measured.
 
     python3 benchmarks/dem_peer.py            # 16,000 spheres, 5000 steps; then the N scaling
     python3 benchmarks/dem_peer.py --quick    # 2,000 spheres, 500 steps, small scaling
@@ -197,6 +199,40 @@ def write_csv(path, rows, columns):
     os.replace(path + ".tmp", path)
 
 
+def best(fn, repeat: int) -> float:
+    return min(fn() for _ in range(max(1, repeat)))
+
+
+def plot(rows, scale, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
+    cases = ["dilute", "dense"]
+    labels = [("liggghts", 1, "LIGGGHTS 1 rank"), ("liggghts", 2, "LIGGGHTS 2 ranks"),
+              ("vansdem", None, "vansdem 2 threads")]
+    for k, (code, w, lab) in enumerate(labels):
+        vals = [next(r["particle_steps_per_s"] for r in rows if r["case"] == c
+                     and r["code"] == code and (w is None or r["workers"] == w)) for c in cases]
+        a.bar(np.arange(2) + 0.27 * (k - 1), vals, 0.27, label=lab)
+    a.set_xticks(range(2), [f"{c} ({rows[0]['N']} spheres)" for c in cases])
+    a.set_ylabel("particle-steps / s")
+    a.set_title("Same state, same machine, 2 cores")
+    a.legend()
+    for code, lab in (("liggghts", "LIGGGHTS 2 ranks"), ("vansdem", "vansdem 2 threads")):
+        rs = [r for r in scale if r["code"] == code]
+        b.loglog([r["N"] for r in rs], [r["particle_steps_per_s"] for r in rs], "o-", label=lab)
+    b.set_xlabel("N (dilute state)")
+    b.set_ylabel("particle-steps / s")
+    b.set_title("Scaling with the number of spheres")
+    b.grid(True, which="both", alpha=0.3)
+    b.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -204,6 +240,7 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=None)
     ap.add_argument("--out", default=RESULTS)
     ap.add_argument("--no-scaling", action="store_true")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per measurement; the best counts")
     args = ap.parse_args(argv)
     import numba
 
@@ -212,7 +249,7 @@ def main(argv=None):
         with np.load(args.state) as f:
             st = {k: f[k] for k in f.files}
         steps = args.steps or 1000
-        wall = run_vansdem(st, steps)
+        wall = best(lambda: run_vansdem(st, steps), args.repeat)
         print(f"vansdem: {len(st['x'])} particles, {steps} steps, {workers} threads, {wall:.3f} s")
         print(f"particle_steps_per_s={len(st['x']) * steps / wall:.6g}")
         return
@@ -227,7 +264,7 @@ def main(argv=None):
         for code, w, fn in (("liggghts", 1, lambda: run_liggghts(st, steps, 1)),
                             ("liggghts", 2, lambda: run_liggghts(st, steps, 2)),
                             ("vansdem", workers, lambda: run_vansdem(st, steps))):
-            wall = fn()
+            wall = best(fn, args.repeat)
             res[(code, w)] = wall
             rows.append(dict(case=case, code=code, workers=w, N=N, steps=steps, wall_s=wall,
                              particle_steps_per_s=N * steps / wall))
@@ -250,12 +287,13 @@ def main(argv=None):
         k = max(100, min(steps, int(2e7 / n)))
         for code, w, fn in (("liggghts", 2, lambda: run_liggghts(st, k, 2)),
                             ("vansdem", workers, lambda: run_vansdem(st, k))):
-            wall = fn()
+            wall = best(fn, args.repeat)
             scale.append(dict(case="dilute", code=code, workers=w, N=n, steps=k, wall_s=wall,
                               particle_steps_per_s=n * k / wall))
             print(f"scaling N={n:7d} {code:8s}: {n * k / wall:.3g} particle-steps/s", flush=True)
     write_csv(os.path.join(args.out, f"dem_scaling{sfx}.csv"), scale,
               ["case", "code", "workers", "N", "steps", "wall_s", "particle_steps_per_s"])
+    plot(rows, scale, os.path.join(args.out, f"dem_peer{sfx}.png"))
 
 
 if __name__ == "__main__":

@@ -29,14 +29,14 @@ ROLLING = {"none": 0, "cdt": 1, "epsd": 2}  # constant directional torque (type 
 
 # --- kernels --------------------------------------------------------------------------------------------
 @njit(cache=True)
-def hertz_mindlin(nx, ny, nz, delta, vx, vy, vz, R, m, E, G, beta, mu, dt, x0, x1, x2):
+def hertz_mindlin(nx, ny, nz, delta, vx, vy, vz, R, m, E, G, cn, ct, mu, dt, x0, x1, x2):
     """Force on this body (Fx, Fy, Fz), the normal force magnitude Fn >= 0 and the updated
-    tangential history (x0, x1, x2)."""
+    tangential history (x0, x1, x2).  cn, ct: damping prefactors (``materials.C_N``, ``C_T``)."""
     sq = math.sqrt(R * delta)
-    Sn = 2.0 * E * sq
+    sm = math.sqrt(m * sq)  # sqrt(S_n m*) = sqrt(2E*) sm, sqrt(S_t m*) = sqrt(8G*) sm
     vn = vx * nx + vy * ny + vz * nz
     # beta <= 0 and v_n < 0 on approach: the damping term is repulsive then, attractive on rebound
-    Fn = (4.0 / 3.0) * E * sq * delta + 2.0 * SQRT56 * beta * math.sqrt(Sn * m) * vn
+    Fn = (4.0 / 3.0) * E * sq * delta + cn * sm * vn
     if Fn < 0.0:
         Fn = 0.0
     # tangential relative velocity
@@ -44,33 +44,33 @@ def hertz_mindlin(nx, ny, nz, delta, vx, vy, vz, R, m, E, G, beta, mu, dt, x0, x
     ty = vy - vn * ny
     tz = vz - vn * nz
     # rotate the history onto the current tangent plane, keeping its length
-    old = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-    d = x0 * nx + x1 * ny + x2 * nz
-    x0 -= d * nx
-    x1 -= d * ny
-    x2 -= d * nz
-    new = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-    if new > 0.0:
-        s = old / new
-        x0 *= s
-        x1 *= s
-        x2 *= s
+    old2 = x0 * x0 + x1 * x1 + x2 * x2
+    if old2 > 0.0:
+        d = x0 * nx + x1 * ny + x2 * nz
+        x0 -= d * nx
+        x1 -= d * ny
+        x2 -= d * nz
+        new2 = x0 * x0 + x1 * x1 + x2 * x2
+        if new2 > 0.0:
+            s = math.sqrt(old2 / new2)
+            x0 *= s
+            x1 *= s
+            x2 *= s
     x0 += tx * dt
     x1 += ty * dt
     x2 += tz * dt
     St = 8.0 * G * sq
-    ct = 2.0 * SQRT56 * beta * math.sqrt(St * m)  # <= 0
-    Fx = -St * x0 + ct * tx
-    Fy = -St * x1 + ct * ty
-    Fz = -St * x2 + ct * tz
-    Ft = math.sqrt(Fx * Fx + Fy * Fy + Fz * Fz)
+    cd = ct * sm  # <= 0
+    Fx = -St * x0 + cd * tx
+    Fy = -St * x1 + cd * ty
+    Fz = -St * x2 + cd * tz
+    Ft2 = Fx * Fx + Fy * Fy + Fz * Fz
     cap = mu * Fn
-    if Ft > cap:  # sliding: force on the Coulomb cone, spring matched to it, no damping
-        if Ft > 0.0:
-            s = cap / Ft
-            Fx *= s
-            Fy *= s
-            Fz *= s
+    if Ft2 > cap * cap:  # sliding: force on the Coulomb cone, spring matched to it, no damping
+        s = cap / math.sqrt(Ft2)
+        Fx *= s
+        Fy *= s
+        Fz *= s
         if St > 0.0:
             x0 = -Fx / St
             x1 = -Fy / St

@@ -33,13 +33,24 @@ def kick(v, omega, F, T, mass, inertia, n, h, gravity, has_ext, ext_F, ext_T, be
 
 
 @njit(cache=True, parallel=True)
-def drift(x, v, n, dt, x_ref, limit2):
-    """x += dt v; returns how many particles are now farther than sqrt(limit2) from x_ref (the
-    positions of the last neighbour-list build)."""
+def kick_drift(x, v, omega, F, T, mass, inertia, n, h, dt, gravity, has_ext, ext_F, ext_T, beta,
+               u_fluid, x_ref, limit2):
+    """:func:`kick` by h, then x += dt v, in one sweep over the particles; returns how many
+    particles are now farther than sqrt(limit2) from x_ref (the positions of the last
+    neighbour-list build)."""
     moved = 0
     for i in prange(n):
+        inv_m = 1.0 / mass[i]
+        inv_i = 1.0 / inertia[i]
         d2 = 0.0
         for d in range(3):
+            if has_ext:
+                v[i, d] = (v[i, d] + h * ((F[i, d] + ext_F[i, d] + beta[i] * u_fluid[i, d]) * inv_m
+                                          + gravity[d])) / (1.0 + h * beta[i] * inv_m)
+                omega[i, d] += h * (T[i, d] + ext_T[i, d]) * inv_i
+            else:
+                v[i, d] += h * (F[i, d] * inv_m + gravity[d])
+                omega[i, d] += h * T[i, d] * inv_i
             x[i, d] += dt * v[i, d]
             e = x[i, d] - x_ref[i, d]
             d2 += e * e

@@ -75,9 +75,11 @@ class Interaction:
         return damping_beta(self.restitution)
 
 
-# columns of the pair table (one row per ordered material pair)
-E_STAR, G_STAR, BETA, MU_S, MU_R, ETA_R = range(6)
-N_PAIR_COLUMNS = 6
+# columns of the pair table (one row per ordered material pair); C_N, C_T are the damping
+# prefactors 2 sqrt(5/6) β sqrt(2 E*) and 2 sqrt(5/6) β sqrt(8 G*), so that the kernels need one
+# square root, sqrt(m* sqrt(R* δ)), for both dampers
+E_STAR, G_STAR, BETA, MU_S, MU_R, ETA_R, C_N, C_T = range(8)
+N_PAIR_COLUMNS = 8
 
 
 class MaterialTable:
@@ -114,8 +116,10 @@ class MaterialTable:
         E_star = 1.0 / ((1 - m1.poisson**2) / m1.E + (1 - m2.poisson**2) / m2.E)
         G_star = 1.0 / (2 * (2 - m1.poisson) * (1 + m1.poisson) / m1.E
                         + 2 * (2 - m2.poisson) * (1 + m2.poisson) / m2.E)
+        c = 2.0 * math.sqrt(5.0 / 6.0) * inter.beta
         return np.array([E_star, G_star, inter.beta, inter.friction, inter.rolling_friction,
-                         inter.rolling_damping])
+                         inter.rolling_damping, c * math.sqrt(2.0 * E_star),
+                         c * math.sqrt(8.0 * G_star)])
 
     def require_pair(self, a: int, b: int, what: str) -> None:
         if not self.given[a, b]:

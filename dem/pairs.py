@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit, prange
 
 from .contact import hertz_mindlin, rolling_torque
-from .materials import BETA, E_STAR, ETA_R, G_STAR, MU_R, MU_S
+from .materials import C_N, C_T, E_STAR, ETA_R, G_STAR, MU_R, MU_S
 
 
 def chunk_bounds(n: int, nchunk: int) -> np.ndarray:
@@ -42,8 +42,9 @@ def spill_sizes(start, nbr, bounds):
 def pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, hist, pairs,
                 rolling, dt, bounds, spill, Fs, Ts, F, T):
     """Set F, T to the contact forces and torques of all list pairs (walls, gravity and fluid
-    forces are added later); ``hist`` rows of pairs out of contact are reset.  Returns the
-    number of contacts."""
+    forces are added later); ``hist`` rows of pairs out of contact are reset.  ``hist`` has 3
+    columns (tangential spring), or 6 with EPSD rolling (and its spring moment): a narrow
+    history halves the memory traffic of the loop.  Returns the number of contacts."""
     nchunk = len(bounds) - 1
     contacts = 0
     for c in prange(nchunk):
@@ -74,7 +75,8 @@ def pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, his
                     continue
                 nc += 1
                 dist = math.sqrt(dist2)
-                nx, ny, nz = d0 / dist, d1 / dist, d2 / dist  # from j to i
+                inv = 1.0 / dist
+                nx, ny, nz = d0 * inv, d1 * inv, d2 * inv  # from j to i
                 delta = rs - dist
                 Reff = Ri * Rj / rs
                 meff = mass[i] * mass[j] / (mass[i] + mass[j])
@@ -88,8 +90,8 @@ def pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, his
                 a, b = material[i], material[j]
                 fx, fy, fz, fn, h0, h1, h2 = hertz_mindlin(
                     nx, ny, nz, delta, vx, vy, vz, Reff, meff, pairs[a, b, E_STAR],
-                    pairs[a, b, G_STAR], pairs[a, b, BETA], pairs[a, b, MU_S], dt, hist[k, 0],
-                    hist[k, 1], hist[k, 2])
+                    pairs[a, b, G_STAR], pairs[a, b, C_N], pairs[a, b, C_T], pairs[a, b, MU_S],
+                    dt, hist[k, 0], hist[k, 1], hist[k, 2])
                 hist[k, 0] = h0
                 hist[k, 1] = h1
                 hist[k, 2] = h2
@@ -100,16 +102,22 @@ def pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, his
                 cz = nx * gy - ny * gx
                 mx = my = mz = 0.0
                 if rolling > 0:
-                    ii = inertia[i] + mass[i] * Ri * Ri
-                    ij = inertia[j] + mass[j] * Rj * Rj
+                    ieff = 0.0  # only EPSD's damper needs it
+                    h0 = h1 = h2 = 0.0  # only EPSD has a rolling history (columns 3-5)
+                    if rolling == 2:
+                        ii = inertia[i] + mass[i] * Ri * Ri
+                        ij = inertia[j] + mass[j] * Rj * Rj
+                        ieff = ii * ij / (ii + ij)
+                        h0, h1, h2 = hist[k, 3], hist[k, 4], hist[k, 5]
                     mx, my, mz, h0, h1, h2 = rolling_torque(
                         rolling, nx, ny, nz, omega[i, 0] - omega[j, 0],
                         omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2], Reff, fn, delta,
-                        ii * ij / (ii + ij), pairs[a, b, E_STAR], pairs[a, b, MU_R],
-                        pairs[a, b, ETA_R], dt, hist[k, 3], hist[k, 4], hist[k, 5])
-                    hist[k, 3] = h0
-                    hist[k, 4] = h1
-                    hist[k, 5] = h2
+                        ieff, pairs[a, b, E_STAR], pairs[a, b, MU_R], pairs[a, b, ETA_R], dt, h0,
+                        h1, h2)
+                    if rolling == 2:
+                        hist[k, 3] = h0
+                        hist[k, 4] = h1
+                        hist[k, 5] = h2
                 F[i, 0] += fx
                 F[i, 1] += fy
                 F[i, 2] += fz

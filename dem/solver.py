@@ -17,7 +17,7 @@ from numba import njit
 from . import grid
 from .contact import ROLLING
 from .errors import DEMError
-from .integrate import drift, kick
+from .integrate import kick, kick_drift
 from .materials import MaterialTable
 from .pairs import chunk_bounds, pair_forces, spill_sizes
 from .particles import ParticleSet
@@ -50,9 +50,8 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
     n_over = 0
     while steps < n_steps:
         if not resume:
-            kick(v, omega, F, T, mass, inertia, n, 0.5 * dt, gravity, has_ext, ext_F, ext_T, beta,
-                 u_fluid)
-            moved = drift(x, v, n, dt, x_ref, half_skin2)
+            moved = kick_drift(x, v, omega, F, T, mass, inertia, n, 0.5 * dt, dt, gravity, has_ext,
+                               ext_F, ext_T, beta, u_fluid, x_ref, half_skin2)
             gone = 0
             for k in range(outlets.shape[0]):
                 for i in range(n):
@@ -135,7 +134,8 @@ class DEMSolver:
         self._cap = 0
         self.start = np.zeros(1, dtype=np.int64)
         self.nbr = np.zeros(0, dtype=np.int64)
-        self.hist = np.zeros((0, 6))
+        self._hist_width = 6 if self.rolling == ROLLING["epsd"] else 3
+        self.hist = np.zeros((0, self._hist_width))
         self._allocate(particles.capacity)
         self._forces_current = False
 
@@ -194,7 +194,7 @@ class DEMSolver:
         else:
             keys = np.zeros(0, dtype=np.int64)
             flip = np.zeros(0, dtype=np.bool_)
-            vals = np.zeros((0, 6))
+            vals = np.zeros((0, self._hist_width))
         n = ps.n
         if ps.capacity > self._cap:
             self._allocate(ps.capacity)
@@ -215,7 +215,7 @@ class DEMSolver:
             a[: len(order)] = a[order]
         m = ps.n
         self.start, self.nbr = grid.half_list(ps.x, ps.radius, m, cell[order], cstart, dims, skin)
-        self.hist = np.zeros((len(self.nbr), 6))
+        self.hist = np.zeros((len(self.nbr), self._hist_width))
         grid.restore_history(self.start, self.nbr, ps.gid, m, keys, flip, vals, self.hist)
         if len(self.geom[5]):
             self.tstart, self.tlist = triangle_candidates(ps.x, ps.radius, m, self.geom[4],

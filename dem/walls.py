@@ -13,6 +13,7 @@ duration complete the record.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -159,7 +160,7 @@ def read_stl(path: str):
 from numba import njit, prange  # noqa: E402
 
 from .contact import hertz_mindlin, rolling_torque  # noqa: E402
-from .materials import BETA, E_STAR, ETA_R, G_STAR, MU_R, MU_S  # noqa: E402
+from .materials import C_N, C_T, E_STAR, ETA_R, G_STAR, MU_R, MU_S  # noqa: E402
 
 
 @njit(cache=True)
@@ -208,7 +209,7 @@ def _wall_contact(i, f, tag, mat_w, nx, ny, nz, delta, x, v, omega, radius, mass
     h = whist[i, row]
     fx, fy, fz, fn, h[0], h[1], h[2] = hertz_mindlin(
         nx, ny, nz, delta, vx, vy, vz, R, mass[i], pairs[a, mat_w, E_STAR], pairs[a, mat_w, G_STAR],
-        pairs[a, mat_w, BETA], pairs[a, mat_w, MU_S], dt, h[0], h[1], h[2])
+        pairs[a, mat_w, C_N], pairs[a, mat_w, C_T], pairs[a, mat_w, MU_S], dt, h[0], h[1], h[2])
     F[i, 0] += fx
     F[i, 1] += fy
     F[i, 2] += fz
@@ -480,8 +481,10 @@ def triangle_feature(px, py, pz, R2, t, region, V, Tv, Te, Ev, Es, El, Vs, Vl, n
 
 @njit(cache=True, parallel=True)
 def triangle_candidates(x, radius, n, V, Tv, reach):
-    """Per particle, the triangles closer than R + reach (CSR: start, list).  Brute force over
-    the triangles' bounding boxes, parallel over particles; called at neighbour-list rebuilds."""
+    """Per particle, the triangles closer than R + reach (CSR: start, list); called at
+    neighbour-list rebuilds.  The triangles are binned by bounding box into a uniform grid of
+    cells no smaller than 2 (R_max + reach) and at most 64 per direction; a particle looks only
+    at the bins its reach overlaps, and takes a triangle from the first such bin only."""
     nT = Tv.shape[0]
     lo = np.empty((nT, 3))
     hi = np.empty((nT, 3))
@@ -490,27 +493,81 @@ def triangle_candidates(x, radius, n, V, Tv, reach):
             a, b, c = V[Tv[t, 0], d], V[Tv[t, 1], d], V[Tv[t, 2], d]
             lo[t, d] = min(a, min(b, c))
             hi[t, d] = max(a, max(b, c))
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, radius[i])
+    glo = np.empty(3)
+    ext = 0.0
+    for d in range(3):
+        glo[d] = lo[:, d].min()
+        ext = max(ext, hi[:, d].max() - glo[d])
+    h = max(2.0 * (rmax + reach), ext / 64.0)
+    dims = np.empty(3, dtype=np.int64)
+    for d in range(3):
+        dims[d] = int((hi[:, d].max() - glo[d]) / h) + 1
+    tc = np.empty((nT, 6), dtype=np.int64)  # cell range of each triangle's box
+    for t in range(nT):
+        for d in range(3):
+            tc[t, d] = min(dims[d] - 1, int((lo[t, d] - glo[d]) / h))
+            tc[t, 3 + d] = min(dims[d] - 1, int((hi[t, d] - glo[d]) / h))
+    bstart = np.zeros(dims[0] * dims[1] * dims[2] + 1, dtype=np.int64)
+    for t in range(nT):
+        for a in range(tc[t, 0], tc[t, 3] + 1):
+            for b in range(tc[t, 1], tc[t, 4] + 1):
+                for c in range(tc[t, 2], tc[t, 5] + 1):
+                    bstart[(a * dims[1] + b) * dims[2] + c + 1] += 1
+    for k in range(len(bstart) - 1):
+        bstart[k + 1] += bstart[k]
+    bins = np.empty(bstart[-1], dtype=np.int64)
+    fill = bstart[:-1].copy()
+    for t in range(nT):
+        for a in range(tc[t, 0], tc[t, 3] + 1):
+            for b in range(tc[t, 1], tc[t, 4] + 1):
+                for c in range(tc[t, 2], tc[t, 5] + 1):
+                    k = (a * dims[1] + b) * dims[2] + c
+                    bins[fill[k]] = t
+                    fill[k] += 1
     count = np.zeros(n + 1, dtype=np.int64)
     for i in prange(n):
-        count[i + 1] = _candidates(x, radius[i] + reach, i, lo, hi, V, Tv, 0, count, False)
+        count[i + 1] = _candidates(x, radius[i] + reach, i, lo, hi, tc, glo, h, dims, bstart,
+                                   bins, V, Tv, 0, count, False)
     for i in range(n):
         count[i + 1] += count[i]
     out = np.empty(count[n], dtype=np.int64)
     for i in prange(n):
-        _candidates(x, radius[i] + reach, i, lo, hi, V, Tv, count[i], out, True)
+        _candidates(x, radius[i] + reach, i, lo, hi, tc, glo, h, dims, bstart, bins, V, Tv,
+                    count[i], out, True)
     return count, out
 
 
 @njit(cache=True)
-def _candidates(x, r, i, lo, hi, V, Tv, k0, out, fill):
+def _candidates(x, r, i, lo, hi, tc, glo, h, dims, bstart, bins, V, Tv, k0, out, fill):
     k = k0
-    for t in range(lo.shape[0]):
-        if (x[i, 0] + r < lo[t, 0] or x[i, 0] - r > hi[t, 0] or x[i, 1] + r < lo[t, 1]
-                or x[i, 1] - r > hi[t, 1] or x[i, 2] + r < lo[t, 2] or x[i, 2] - r > hi[t, 2]):
-            continue
-        d2, _ = _dist2_region(x[i, 0], x[i, 1], x[i, 2], t, V, Tv)
-        if d2 < r * r:
-            if fill:
-                out[k] = t
-            k += 1
+    q = np.empty(6, dtype=np.int64)  # the particle's cell range
+    for d in range(3):
+        a = int(math.floor((x[i, d] - r - glo[d]) / h))
+        b = int(math.floor((x[i, d] + r - glo[d]) / h))
+        if b < 0 or a >= dims[d]:
+            return 0
+        q[d] = max(a, 0)
+        q[3 + d] = min(b, dims[d] - 1)
+    for a in range(q[0], q[3] + 1):
+        for b in range(q[1], q[4] + 1):
+            for c in range(q[2], q[5] + 1):
+                cell = (a * dims[1] + b) * dims[2] + c
+                for p in range(bstart[cell], bstart[cell + 1]):
+                    t = bins[p]
+                    # the first cell shared by the two ranges owns the pair: no duplicates
+                    if (a != max(q[0], tc[t, 0]) or b != max(q[1], tc[t, 1])
+                            or c != max(q[2], tc[t, 2])):
+                        continue
+                    if (x[i, 0] + r < lo[t, 0] or x[i, 0] - r > hi[t, 0]
+                            or x[i, 1] + r < lo[t, 1] or x[i, 1] - r > hi[t, 1]
+                            or x[i, 2] + r < lo[t, 2] or x[i, 2] - r > hi[t, 2]):
+                        continue
+                    d2, _ = _dist2_region(x[i, 0], x[i, 1], x[i, 2], t, V, Tv)
+                    if d2 < r * r:
+                        if fill:
+                            out[k] = t
+                        k += 1
     return k - k0

@@ -13,11 +13,12 @@ RIGID = Material("rigid", density=1e4, poisson=0.0, youngs=1e30)
 
 def hertz(E_star, R_star, m_star, v):
     """Hertz impact (Johnson 1985, §11.4): δmax = (15 m* v² / (16 E* sqrt R*))^{2/5},
-    Fmax = 4/3 E* sqrt(R*) δmax^{3/2}, tc = 3.2145 δ0 / v with δ0 = (m* v² / K)^{2/5}."""
+    Fmax = 4/3 E* sqrt(R*) δmax^{3/2}, tc = 2 δmax / v ∫0^1 (1 - x^{5/2})^{-1/2} dx
+    = 2.94328 δmax / v (the integral is Γ(7/5) Γ(1/2) / Γ(9/10))."""
     K = 4.0 / 3.0 * E_star * math.sqrt(R_star)
     dmax = (15 * m_star * v**2 / (16 * E_star * math.sqrt(R_star))) ** 0.4
-    d0 = (m_star * v**2 / K) ** 0.4
-    return dmax, K * dmax**1.5, 3.2145 * d0 / v
+    c = 2 * math.gamma(1.4) * math.gamma(0.5) / math.gamma(0.9)
+    return dmax, K * dmax**1.5, c * dmax / v
 
 
 def impact_on_wall(mat, R, v, inter, wall=RIGID, angle_deg=0.0, steps_per_tc=4000, omega=None):

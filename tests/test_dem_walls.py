@@ -119,3 +119,34 @@ def test_outlet_removes_and_counts_particles():
     dt = 0.05 * s.rayleigh_time()
     s.advance(int(0.02 / dt), dt)
     assert s.removed == 5 and s.particles.n == 0
+
+
+def test_binned_triangle_candidates_equal_brute_force():
+    """The binned search finds exactly the triangles within R + reach of each particle, each
+    once: two fine triangulated squares (1,000 triangles of 1-2 mm) crossing two large slanted
+    triangles (10 cm), particles of mixed size scattered through and around them."""
+    from dem.walls import closest_on_triangle, triangle_candidates
+
+    rng = np.random.default_rng(3)
+    V1, T1 = square(0.0, n=20)
+    V2, T2 = square(0.004, n=10)
+    walls = Walls().triangles(V1 * [2, 2, 1], T1).triangles(V2 * [2, 2, 1], T2)
+    big = np.array([[-0.05, -0.05, -0.02], [0.06, -0.04, 0.03], [0.0, 0.07, 0.01],
+                    [0.05, 0.05, -0.03]])
+    walls.triangles(big, np.array([[0, 1, 2], [1, 3, 2]]))
+    V, Tv = walls.arrays()[4], walls.arrays()[5]
+    x = rng.uniform(-0.015, 0.015, (3000, 3)) * [1, 1, 0.5]
+    radius = rng.uniform(0.5e-3, 2e-3, len(x))
+    reach = 1e-3
+    start, lst = triangle_candidates(x, radius, len(x), V, Tv, reach)
+    P = V[Tv]
+    lo, hi = P.min(axis=1), P.max(axis=1)
+    for i in range(len(x)):
+        got = np.sort(lst[start[i]:start[i + 1]])
+        assert len(np.unique(got)) == len(got)
+        r = radius[i] + reach
+        box = np.flatnonzero(np.all((lo <= x[i] + r) & (hi >= x[i] - r), axis=1))
+        want = [t for t in box
+                if np.sum((np.array(closest_on_triangle(*x[i], t, V, Tv)[:3]) - x[i]) ** 2) < r * r]
+        assert np.array_equal(got, want), i
+    assert start[-1] > 2000  # many particles do have candidates
