@@ -14,6 +14,7 @@ duration complete the record.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -154,6 +155,55 @@ def read_stl(path: str):
     scale = max(1.0, float(np.abs(P).max()))
     V, inv = np.unique(np.round(P / scale, 12), axis=0, return_inverse=True)
     return V * scale, inv.reshape(-1, 3).astype(np.int64)
+
+
+def read_gmsh(path: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Surface triangles of a gmsh file (.msh, or a .geo that gmsh meshes), per 2D physical
+    group name: {name: (vertices, faces)}, ready for :meth:`Walls.triangles` with ``tag=name``.
+    Second-order triangles contribute their corner nodes.  Needs the gmsh Python module."""
+    try:
+        import gmsh
+    except ImportError as err:
+        raise DEMError(f"{path}: reading gmsh files needs the gmsh module ({err})") from None
+    if not os.path.exists(path):
+        raise DEMError(f"{path}: no such file")
+    # gmsh < 4.9 has no isInitialized: then this opens (and closes) its own gmsh session
+    started = not getattr(gmsh, "isInitialized", lambda: False)()
+    if started:
+        gmsh.initialize()
+    gmsh.option.setNumber("General.Terminal", 0)
+    try:
+        gmsh.open(path)
+        if path.endswith(".geo"):
+            gmsh.model.mesh.generate(2)
+        tags, xyz, _ = gmsh.model.mesh.getNodes()
+        where = np.full(int(tags.max()) + 1 if len(tags) else 0, -1, dtype=np.int64)
+        where[tags.astype(np.int64)] = np.arange(len(tags))
+        xyz = xyz.reshape(-1, 3)
+        out = {}
+        for dim, grp in gmsh.model.getPhysicalGroups(2):
+            name = gmsh.model.getPhysicalName(dim, grp) or f"surface_{grp}"
+            faces = []
+            for ent in gmsh.model.getEntitiesForPhysicalGroup(dim, grp):
+                types, _, nodes = gmsh.model.mesh.getElements(2, ent)
+                for et, nd in zip(types, nodes):
+                    kind, _, _, nn = gmsh.model.mesh.getElementProperties(et)[:4]
+                    if kind.startswith("Triangle"):
+                        faces.append(nd.astype(np.int64).reshape(-1, nn)[:, :3])
+                    else:
+                        raise DEMError(f"{path}: physical surface {name!r} has non-triangle "
+                                       f"elements; mesh it with triangles")
+            if not faces:
+                continue
+            F = where[np.concatenate(faces)]
+            used, inv = np.unique(F, return_inverse=True)
+            out[name] = (xyz[used].copy(), inv.reshape(-1, 3).astype(np.int64))
+    finally:
+        if started:
+            gmsh.finalize()
+    if not out:
+        raise DEMError(f"{path}: no 2D physical group with triangles")
+    return out
 
 
 # --- kernels ------------------------------------------------------------------------------------------
@@ -449,8 +499,11 @@ def _edge_has(Ev, e, vtx):
 @njit(cache=True)
 def triangle_feature(px, py, pz, R2, t, region, V, Tv, Te, Ev, Es, El, Vs, Vl, nT, nE):
     """Feature id (relative to the first face) of the contact of triangle t in ``region``, or -1
-    when a neighbouring triangle owns it: faces win over their edges and vertices, edges over
-    their vertices, and of several triangles reporting one edge or vertex the lowest wins."""
+    when it is not a contact of its own: faces win over their edges and vertices, edges over
+    their vertices, and of several triangles reporting one edge or vertex the lowest wins; an
+    edge or vertex whose closest point is not a local minimum of the distance to the surface
+    (the sphere's centre lies over a neighbouring face, as when the contact patch on a flat
+    mesh covers a vertex) is no contact either."""
     if region == 0:
         return t
     if region <= 3:
@@ -462,6 +515,8 @@ def triangle_feature(px, py, pz, R2, t, region, V, Tv, Te, Ev, Es, El, Vs, Vl, n
             d2, r = _dist2_region(px, py, pz, u, V, Tv)
             if d2 < R2 and (r == 0 or (1 <= r <= 3 and Te[u, r - 1] == e and u < t)):
                 return -1
+        if not _edge_is_minimum(px, py, pz, e, V, Tv, Ev, Es, El):
+            return -1
         return nT + e
     vtx = Tv[t, region - 4]
     for q in range(Vs[vtx], Vs[vtx + 1]):
@@ -476,7 +531,57 @@ def triangle_feature(px, py, pz, R2, t, region, V, Tv, Te, Ev, Es, El, Vs, Vl, n
                 return -1
             if r >= 4 and Tv[u, r - 4] == vtx and u < t:
                 return -1
+    if not _vertex_is_minimum(px, py, pz, vtx, V, Tv, Vs, Vl):
+        return -1
     return nT + nE + vtx
+
+
+_ANGLE_TOL = 1e-9  # cosine tolerance of the local-minimum tests: rounding, not geometry
+
+
+@njit(cache=True)
+def _edge_is_minimum(px, py, pz, e, V, Tv, Ev, Es, El):
+    """Whether the closest point c of edge e to p is a local minimum of the distance over the
+    edge's faces: moving from c into any adjacent face must not bring it closer to p."""
+    a, b = Ev[e, 0], Ev[e, 1]
+    ex, ey, ez = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1], V[b, 2] - V[a, 2]
+    ee = ex * ex + ey * ey + ez * ez
+    s = ((px - V[a, 0]) * ex + (py - V[a, 1]) * ey + (pz - V[a, 2]) * ez) / ee
+    s = min(1.0, max(0.0, s))
+    wx, wy, wz = px - V[a, 0] - s * ex, py - V[a, 1] - s * ey, pz - V[a, 2] - s * ez
+    w = math.sqrt(wx * wx + wy * wy + wz * wz)
+    for q in range(Es[e], Es[e + 1]):
+        u = El[q]
+        o = Tv[u, 0]
+        for k in range(3):
+            if Tv[u, k] != a and Tv[u, k] != b:
+                o = Tv[u, k]
+        ox, oy, oz = V[o, 0] - V[a, 0], V[o, 1] - V[a, 1], V[o, 2] - V[a, 2]
+        f = (ox * ex + oy * ey + oz * ez) / ee
+        mx, my, mz = ox - f * ex, oy - f * ey, oz - f * ez  # into face u, normal to the edge
+        m = math.sqrt(mx * mx + my * my + mz * mz)
+        if wx * mx + wy * my + wz * mz > _ANGLE_TOL * w * m:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _vertex_is_minimum(px, py, pz, vtx, V, Tv, Vs, Vl):
+    """Whether vertex vtx is a local minimum of the distance to p: no edge leaving it (and so
+    no face around it) leads closer to p."""
+    wx, wy, wz = px - V[vtx, 0], py - V[vtx, 1], pz - V[vtx, 2]
+    w = math.sqrt(wx * wx + wy * wy + wz * wz)
+    for q in range(Vs[vtx], Vs[vtx + 1]):
+        u = Vl[q]
+        for k in range(3):
+            o = Tv[u, k]
+            if o == vtx:
+                continue
+            dx, dy, dz = V[o, 0] - V[vtx, 0], V[o, 1] - V[vtx, 1], V[o, 2] - V[vtx, 2]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if wx * dx + wy * dy + wz * dz > _ANGLE_TOL * w * d:
+                return False
+    return True
 
 
 @njit(cache=True, parallel=True)

@@ -8,7 +8,7 @@ import pytest
 
 from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet, Walls
 from dem.io import save_records
-from dem.walls import read_stl
+from dem.walls import read_gmsh, read_stl
 
 MAT = Material("glass", density=2500, poisson=0.25, youngs=1e8)
 RIGID = Material("rigid", density=1e4, poisson=0.0, youngs=1e30)
@@ -150,3 +150,40 @@ def test_binned_triangle_candidates_equal_brute_force():
                 if np.sum((np.array(closest_on_triangle(*x[i], t, V, Tv)[:3]) - x[i]) ** 2) < r * r]
         assert np.array_equal(got, want), i
     assert start[-1] > 2000  # many particles do have candidates
+
+
+def test_gmsh_surface_groups_become_tagged_walls(tmp_path):
+    """A gmsh box (1 x 2 x 3 cm) with its floor and the other five faces as physical groups:
+    the triangles cover the exact areas, and a sphere dropped on the floor rebounds from it
+    with one impact record tagged "floor" at the plane's restitution."""
+    gmsh = pytest.importorskip("gmsh")
+    path = str(tmp_path / "box.msh")
+    gmsh.initialize()
+    gmsh.option.setNumber("General.Terminal", 0)
+    gmsh.model.add("box")
+    gmsh.model.occ.addBox(0, 0, 0, 0.01, 0.02, 0.03)
+    gmsh.model.occ.synchronize()
+    faces = [t for _, t in gmsh.model.getEntities(2)]
+    zmin = [t for t in faces if abs(gmsh.model.occ.getCenterOfMass(2, t)[2]) < 1e-12]
+    gmsh.model.setPhysicalName(2, gmsh.model.addPhysicalGroup(2, zmin), "floor")
+    gmsh.model.setPhysicalName(2, gmsh.model.addPhysicalGroup(2, [t for t in faces if t not in zmin]), "sides")
+    gmsh.option.setNumber("Mesh.MeshSizeMax", 0.004)
+    gmsh.model.mesh.generate(2)
+    gmsh.write(path)
+    gmsh.finalize()
+    groups = read_gmsh(path)
+    assert sorted(groups) == ["floor", "sides"]
+    area = {k: 0.5 * np.linalg.norm(np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]]),
+                                    axis=1).sum() for k, (V, T) in groups.items()}
+    assert area["floor"] == pytest.approx(2e-4, rel=1e-12)
+    assert area["sides"] == pytest.approx(2 * (0.01 * 0.03 + 0.02 * 0.03) + 2e-4, rel=1e-12)
+    walls = Walls()
+    for name, (V, T) in groups.items():
+        walls.triangles(V, T, material=1, tag=name)
+    s, _ = drop(walls, (0.005, 0.01, 1.5 * R))
+    rec = s.impact_records()
+    assert len(rec["t"]) == 1 and s.walls.tags[int(rec["tag"][0])] == "floor"
+    s_pl, _ = drop(Walls().plane([0, 0, 0], [0, 0, 1], material=1), (0.005, 0.01, 1.5 * R))
+    assert s.particles.v[0, 2] == pytest.approx(s_pl.particles.v[0, 2], rel=1e-9)
+    with pytest.raises(Exception, match="no such file"):
+        read_gmsh(str(tmp_path / "missing.msh"))
