@@ -1,7 +1,7 @@
 """``vansdem``: the command line.
 
     vansdem run SCENE.toml [-o OUTPUT_DIR]
-    vansdem mesh dfg-2d [--level N] [--order 1|2] -o FILE.msh
+    vansdem mesh GENERATOR [--PARAMETER VALUE ...] -o FILE.msh   (vansdem mesh fpp --help)
 
 Bad input exits with code 2 and one line naming the key, the value and what is allowed.
 """
@@ -41,24 +41,40 @@ def _run(args) -> int:
 
 
 def _mesh(args) -> int:
-    from fem_fluid import _dolfinx as dx
-    from meshes import benchmarks
+    from meshes.generators import generate
+    from meshes.gmshfile import stats
     from meshes.load import MeshError
 
-    comm = dx.MPI.COMM_WORLD
-    if args.generator not in benchmarks.GENERATORS:
-        print(f"vansdem: mesh generator {args.generator!r}: one of "
-              f"{sorted(benchmarks.GENERATORS)}", file=sys.stderr)
-        return 2
+    params = {k: v for k, v in vars(args).items() if k.startswith("p_") and v is not None}
+    params = {k[2:]: v for k, v in params.items()}
     try:
-        tm = benchmarks.GENERATORS[args.generator](comm, level=args.level, order=args.order,
-                                                   write=args.output)
+        p, path, secs = generate(args.generator, params, path=args.output)
     except MeshError as e:
         print(f"vansdem: mesh error: {e}", file=sys.stderr)
         return 2
-    if comm.rank == 0:
-        print(f"[vansdem] {args.generator} level {args.level}: {tm.num_cells()} cells -> {args.output}")
+    st = stats(path)
+    print(f"[vansdem] {args.generator}: " + ", ".join(f"{k} = {v}" for k, v in p.items()))
+    print(f"[vansdem] {st['cells']} cells in {secs:.1f} s, element quality (radius ratio) "
+          f"{st['quality_min']:.3f} ... {st['quality_max']:.3f}, volume {st['volume']:.6g}")
+    for name, a in st["areas"].items():
+        print(f"[vansdem]   {name:12s} {a:.6g}")
+    print(f"[vansdem] written to {path}")
     return 0
+
+
+def _mesh_parsers(sub) -> None:
+    from meshes.generators import GENERATORS
+
+    m = sub.add_parser("mesh", help="generate a mesh, write it as .msh, print its statistics")
+    gens = m.add_subparsers(dest="generator", required=True, metavar="GENERATOR")
+    for name, g in GENERATORS.items():
+        gp = gens.add_parser(name, help=g.doc)
+        for k, v in g.defaults.items():
+            typ = type(v) if isinstance(v, (int, float, str)) and not isinstance(v, bool) else str
+            gp.add_argument(f"--{k.replace('_', '-')}", dest=f"p_{k}", type=typ, default=None,
+                            help=f"default {v}")
+        gp.add_argument("-o", "--output", required=True, help="the .msh file to write")
+        gp.set_defaults(fn=_mesh)
 
 
 def main(argv=None) -> int:
@@ -68,12 +84,7 @@ def main(argv=None) -> int:
     r.add_argument("scene")
     r.add_argument("-o", "--output", default=None, help="output directory (default results/NAME)")
     r.set_defaults(fn=_run)
-    m = sub.add_parser("mesh", help="generate a mesh and write it as .msh")
-    m.add_argument("generator")
-    m.add_argument("--level", type=int, default=0)
-    m.add_argument("--order", type=int, default=1)
-    m.add_argument("-o", "--output", required=True)
-    m.set_defaults(fn=_mesh)
+    _mesh_parsers(sub)
     args = ap.parse_args(argv)
     return args.fn(args)
 

@@ -64,7 +64,7 @@ def _name(gmsh, dim: int, tags, name: str, tag: int):
 
 
 def _tag_channel_and_mesh(gmsh, dim: int, L: float, h_near: float, h_far: float, order: int,
-                          write: str):
+                          write: str = ""):
     """Name the DFG channel's boundaries by position (inlet x = 0, outlet x = L, walls on the
     channel sides, the rest is the cylinder), refine towards the cylinder, mesh, optionally write."""
     cells = gmsh.model.getEntities(dim)
@@ -90,43 +90,59 @@ def _tag_channel_and_mesh(gmsh, dim: int, L: float, h_near: float, h_far: float,
         gmsh.write(write)
 
 
-def dfg_2d(comm, level: int = 0, order: int = 2, h_cylinder: float = 0.016,
-           h_far: float = 0.05, write: str = "") -> TaggedMesh:
-    """DFG 2D channel with cylinder; facet tags ``inlet``, ``outlet``, ``walls``, ``cylinder``,
-    cell tag ``fluid``.  Level 0 has about 1,300 triangles."""
+def build_dfg_2d(gmsh, level: int = 0, order: int = 2, h_cylinder: float = 0.016,
+                 h_far: float = 0.05) -> None:
+    """DFG 2D channel with cylinder in the current gmsh model; facet tags ``inlet``,
+    ``outlet``, ``walls``, ``cylinder``, cell tag ``fluid``.  Level 0 has about 1,300 triangles."""
     _check(level, order)
     L = 2.2
     s = 0.5**level
-    with GmshSession(comm) as gmsh:
-        if comm.rank == 0:
-            gmsh.model.add("dfg2d")
-            occ = gmsh.model.occ
-            rect = occ.addRectangle(0.0, 0.0, 0.0, L, H)
-            disk = occ.addDisk(0.2, 0.2, 0.0, D / 2, D / 2)
-            occ.cut([(2, rect)], [(2, disk)])
-            occ.synchronize()
-            _tag_channel_and_mesh(gmsh, 2, L, h_cylinder * s, h_far * s, order, write)
-        return from_gmsh_model(gmsh.model, comm, gdim=2)
+    occ = gmsh.model.occ
+    rect = occ.addRectangle(0.0, 0.0, 0.0, L, H)
+    disk = occ.addDisk(0.2, 0.2, 0.0, D / 2, D / 2)
+    occ.cut([(2, rect)], [(2, disk)])
+    occ.synchronize()
+    _tag_channel_and_mesh(gmsh, 2, L, h_cylinder * s, h_far * s, order, "")
 
 
-def dfg_3d(comm, level: int = 0, order: int = 1, h_cylinder: float = 0.03,
-           h_far: float = 0.08, write: str = "") -> TaggedMesh:
+def build_dfg_3d(gmsh, level: int = 0, order: int = 1, h_cylinder: float = 0.03,
+                 h_far: float = 0.08) -> None:
     """DFG 3D channel (case Z: square section, cylinder through the whole height); facet tags
     ``inlet``, ``outlet``, ``walls``, ``cylinder``, cell tag ``fluid``.  Level 0 has a few
     thousand tetrahedra."""
     _check(level, order)
     L = 2.5
     s = 0.5**level
+    occ = gmsh.model.occ
+    box = occ.addBox(0.0, 0.0, 0.0, L, H, H)
+    cyl = occ.addCylinder(0.5, 0.2, 0.0, 0.0, 0.0, H, D / 2)
+    occ.cut([(3, box)], [(3, cyl)])
+    occ.synchronize()
+    _tag_channel_and_mesh(gmsh, 3, L, h_cylinder * s, h_far * s, order, "")
+
+
+def _in_session(comm, build, gdim: int, write: str, **params) -> TaggedMesh:
     with GmshSession(comm) as gmsh:
         if comm.rank == 0:
-            gmsh.model.add("dfg3d")
-            occ = gmsh.model.occ
-            box = occ.addBox(0.0, 0.0, 0.0, L, H, H)
-            cyl = occ.addCylinder(0.5, 0.2, 0.0, 0.0, 0.0, H, D / 2)
-            occ.cut([(3, box)], [(3, cyl)])
-            occ.synchronize()
-            _tag_channel_and_mesh(gmsh, 3, L, h_cylinder * s, h_far * s, order, write)
-        return from_gmsh_model(gmsh.model, comm, gdim=3)
+            gmsh.model.add(build.__name__)
+            build(gmsh, **params)
+            if write:
+                gmsh.write(write)
+        return from_gmsh_model(gmsh.model, comm, gdim=gdim)
+
+
+def dfg_2d(comm, level: int = 0, order: int = 2, h_cylinder: float = 0.016,
+           h_far: float = 0.05, write: str = "") -> TaggedMesh:
+    """:func:`build_dfg_2d`, distributed over ``comm`` (and written to ``write`` if given)."""
+    return _in_session(comm, build_dfg_2d, 2, write, level=level, order=order,
+                       h_cylinder=h_cylinder, h_far=h_far)
+
+
+def dfg_3d(comm, level: int = 0, order: int = 1, h_cylinder: float = 0.03,
+           h_far: float = 0.08, write: str = "") -> TaggedMesh:
+    """:func:`build_dfg_3d`, distributed over ``comm`` (and written to ``write`` if given)."""
+    return _in_session(comm, build_dfg_3d, 3, write, level=level, order=order,
+                       h_cylinder=h_cylinder, h_far=h_far)
 
 
 GENERATORS = {"dfg-2d": dfg_2d, "dfg-3d": dfg_3d}
