@@ -18,7 +18,7 @@ import fem_fluid
 from fem_fluid import _dolfinx as dx
 from fem_fluid.io import FieldOutput, write_atomic, write_json_atomic
 from fem_fluid.probe import PointProbe
-from meshes import benchmarks
+from meshes import generators
 from meshes.load import from_msh
 
 from .postprocess import strouhal
@@ -28,7 +28,7 @@ from .scene import Scene, check_tags
 def build_mesh(sc: Scene, comm):
     m = sc.mesh
     if m.generator:
-        return benchmarks.GENERATORS[m.generator](comm, level=m.level, order=m.order)
+        return generators.load(m.generator, comm, **m.generator_params())
     return from_msh(m.file, comm, gdim=m.dim)
 
 

@@ -48,29 +48,48 @@ class SceneSection:
              "must be > 0 (s of wall time between progress lines)")
 
 
-MESH_GENERATORS = ("dfg-2d", "dfg-3d")
-
-
 @dataclass(frozen=True)
 class MeshSection:
-    """``[mesh]``: a generator with its level and geometry order, or a gmsh ``file``."""
+    """``[mesh]``: a generator (``vansdem mesh --help`` lists them) with its ``level``, ``order``
+    and other parameters in ``[mesh.params]``, or a gmsh ``file`` with its ``dim``."""
 
     generator: str = ""
     file: str = ""
-    level: int = 0
-    order: int = 1
+    level: int | str | None = None
+    order: int | None = None
     dim: int = 0
+    params: dict = dataclasses.field(default_factory=dict)
+
+    def generator_params(self) -> dict:
+        p = dict(self.params)
+        for k in ("level", "order"):
+            if getattr(self, k) is not None:
+                p[k] = getattr(self, k)
+        return p
 
     def __post_init__(self):
+        from meshes.generators import GENERATORS
+
         _req(bool(self.generator) != bool(self.file), "generator", self.generator or None,
              "give exactly one of mesh.generator and mesh.file")
         if self.generator:
-            _req(self.generator in MESH_GENERATORS, "generator", self.generator,
-                 f"one of {MESH_GENERATORS}")
+            _req(self.generator in GENERATORS, "generator", self.generator,
+                 f"one of {sorted(GENERATORS)}")
+            g = GENERATORS[self.generator]
+            for k in ("level", "order"):
+                if getattr(self, k) is not None and k not in g.defaults:
+                    raise SceneError(f"{k} = {getattr(self, k)!r}: the {self.generator} generator "
+                                     f"has no {k}; its parameters are {sorted(g.defaults)}")
+            try:
+                g.check(self.generator_params())
+            except MeshError as e:  # the generator names the parameter; say where it goes
+                msg = str(e).split(": ", 1)[-1] if str(e).startswith(self.generator) else str(e)
+                key = msg.split(" ", 1)[0]
+                if key in ("level", "order"):
+                    raise SceneError(msg) from None
+                raise SceneError(f"params: {msg}" if key == "unknown" else f"params.{msg}") from None
         else:
             _req(self.dim in (2, 3), "dim", self.dim, "2 or 3 (needed with mesh.file)")
-        _req(0 <= self.level <= 8, "level", self.level, "an integer in 0..8")
-        _req(self.order in (1, 2), "order", self.order, "1 (straight) or 2 (curved cells)")
 
 
 @dataclass(frozen=True)

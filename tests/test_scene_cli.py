@@ -85,3 +85,21 @@ def test_default_scene_runs_end_to_end_at_level0(shared_tmp, comm):
     assert abs(summary["cD"] / 5.57953523384 - 1) < 1e-3  # level 0: -5.7e-4 measured
     assert summary["ranks"] == comm.size and summary["newton_iterations"] >= 1
     assert os.path.exists(summary["fields"]) and os.path.exists(summary["history"])
+
+
+@pytest.mark.parametrize("mesh, words", [
+    ('generator = "fpp"\nlevel = "huge"', ["mesh.level", "huge", "coarse"]),
+    ('generator = "fpp"\n[mesh.params]\ninlet_diameter = 0.05',
+     ["mesh.params.inlet_diameter", "0.05"]),
+    ('generator = "fpp"\n[mesh.params]\ndiameter = 0.02', ["mesh.params", "unknown", "diameter"]),
+    ('generator = "pipe"\norder = 2', ["mesh.order", "no order"]),
+    ('generator = "tube"', ["mesh.generator", "tube", "fpp"]),
+])
+def test_mesh_generator_parameters_are_checked_at_load(tmp_path, mesh, words):
+    text = ('[scene]\nname = "m"\n[mesh]\n' + mesh + '\n[fluid]\ndensity = 1.0\nviscosity = 1.0\n'
+            'steady = true\n[fluid.boundaries.inlet]\ntype = "no-slip"\n')
+    path = write(str(tmp_path), text)
+    with pytest.raises(SceneError) as e:
+        load_scene(path)
+    for w in words:
+        assert w in str(e.value), str(e.value)
