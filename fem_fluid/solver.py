@@ -102,12 +102,15 @@ class FluidSolver:
         alpha: void fraction: None (α ≡ 1, plain Navier-Stokes: no void-fraction term is built),
             a Function (P1 or DG0; the caller updates it before each step), or a UFL expression.
         source: momentum source S (N/m³): None, a vector Function, or a UFL vector expression.
+        eddy_viscosity: μ_t (Pa s) added to the viscosity, e.g. :attr:`turbulence.KEpsilon.mu_t`
+            (a Function the caller updates between steps); None builds the laminar forms.
     """
 
     _instances = itertools.count()
 
     def __init__(self, msh, facet_tags, facet_names: dict[str, int], params: FluidParams,
-                 boundaries: dict[str, BoundarySpec], alpha=None, source=None):
+                 boundaries: dict[str, BoundarySpec], alpha=None, source=None,
+                 eddy_viscosity=None):
         t0 = time.perf_counter()
         self.msh = msh
         self.comm = msh.comm
@@ -136,6 +139,8 @@ class FluidSolver:
         mu = params.viscosity
         self.rho_c = fem.Constant(msh, dx.ScalarType(rho))
         self.mu_c = fem.Constant(msh, dx.ScalarType(mu))
+        self.eddy_viscosity = eddy_viscosity
+        mu_eff = self.mu_c if eddy_viscosity is None else self.mu_c + eddy_viscosity
         model = params.model
         stab = params.stabilisation.resolved(params.element)
         self.stab = stab
@@ -170,7 +175,7 @@ class FluidSolver:
         self.source = source
 
         h = ufl.CellDiameter(msh) / ku
-        nu = mu / rho
+        nu = mu / rho if eddy_viscosity is None else mu_eff / self.rho_c
         self._recovery = None
         grad_u = None
         if stab.viscous_recovery:
@@ -178,7 +183,7 @@ class FluidSolver:
             grad_u = self._recovery.G
 
         def residual(u_adv):
-            tau = vans.stress(u, self.mu_c)
+            tau = vans.stress(u, mu_eff)
             F = (vans.convection(self.rho_c, a, u, u_adv, v) + vans.viscous(model, a, tau, v)
                  + vans.pressure(model, a, p, v)
                  + vans.continuity(a, dalpha_dt, u, q, ufl.FacetNormal(msh)))
@@ -191,7 +196,7 @@ class FluidSolver:
                 tau_m = vans.tau_momentum(u_k, h, nu, self.inv_dt)
                 dxs = vans.stabilisation_measure(2 * ku + dx.geometry_degree(msh) - 1)
             if stab.supg or stab.pspg:
-                R_m = vans.momentum_residual(model, self.rho_c, self.mu_c, a, u, u_adv, p, dudt,
+                R_m = vans.momentum_residual(model, self.rho_c, mu_eff, a, u, u_adv, p, dudt,
                                              source, g, grad_u)
                 if stab.supg:
                     F += vans.supg(tau_m, u_adv, v, R_m, dxs)
@@ -203,7 +208,7 @@ class FluidSolver:
             return F
 
         self.bc = BoundaryConditions(W, self.V, self.V_to_W, facet_tags, facet_names, boundaries,
-                                     model, self.rho_c, self.mu_c, a, u, p, v)
+                                     model, self.rho_c, mu_eff, a, u, p, v)
         F = residual(u)
         if self.bc.natural is not None:
             F += self.bc.natural

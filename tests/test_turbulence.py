@@ -1,0 +1,133 @@
+"""k-ε building blocks: homogeneous decay against the exact solution (standard) and an ODE
+reference (realizable), the eddy viscosity in the momentum equation, positivity on a hard inlet,
+and input errors."""
+
+import math
+
+import numpy as np
+import pytest
+import ufl
+
+import fem_fluid as ff
+from fem_fluid import _dolfinx as dx
+from fem_fluid.errors import FluidError
+from fem_fluid.turbulence import KEpsilon, constants, inlet_values
+from meshes.benchmarks import box
+
+
+def decay(comm, model, n, nu=0.01, t_end=1.0):
+    tm = box(comm, [0.0, 0.0], [1.0, 1.0], [3, 3])
+    u = dx.dolfinx.fem.Constant(tm.mesh, np.zeros(2))
+    ke = KEpsilon(tm.mesh, u, model, rho=1.0, mu=nu, k0=1.0, eps0=1.0)
+    for _ in range(n):
+        ke.step(t_end / n)
+    k, e = ke.k.x.array, ke.eps.x.array
+    assert np.ptp(k) < 1e-8 * k.mean() and np.ptp(e) < 1e-8 * e.mean()  # stays homogeneous
+    return k.mean(), e.mean()
+
+
+def orders(errs):
+    return [math.log2(a / b) for a, b in zip(errs, errs[1:])]
+
+
+def test_standard_decay_converges_at_first_order_to_the_exact_solution(comm):
+    """u = 0: dk/dt = -ε, dε/dt = -C2 ε²/k, so k = (1 + (C2-1) t)^(-1/(C2-1)) for k0 = ε0 = 1
+    (Launder & Spalding's C2 = 1.92); implicit Euler with the Patankar sinks is first order."""
+    C2 = constants("k-epsilon").c2
+    kx, ex = (1 + (C2 - 1)) ** (-1 / (C2 - 1)), (1 + (C2 - 1)) ** (-C2 / (C2 - 1))
+    res = [decay(comm, "k-epsilon", n) for n in (10, 20, 40)]
+    ek = [abs(k - kx) for k, _ in res]
+    ee = [abs(e - ex) for _, e in res]
+    for o in orders(ek)[-1:] + orders(ee)[-1:]:
+        assert 0.9 < o < 1.1
+    assert ek[-1] < 4e-3 * kx and ee[-1] < 8e-3 * ex  # measured 3.1e-3 and 5.4e-3 at dt 0.025
+
+
+def test_realizable_decay_follows_its_ode_with_the_viscous_sink(comm):
+    """Realizable, S = 0: dk/dt = -ε, dε/dt = -C2 ε²/(k + √(νε)) with C2 = 1.9; reference by
+    scipy (rtol 1e-11).  ν = 0.05 makes √(νε) a fifth of k, so the viscous term matters."""
+    from scipy.integrate import solve_ivp
+
+    nu, C2 = 0.05, constants("realizable-k-epsilon").c2
+    ref = solve_ivp(lambda t, y: [-y[1], -C2 * y[1] ** 2 / (y[0] + math.sqrt(nu * y[1]))],
+                    (0, 1), [1.0, 1.0], rtol=1e-11, atol=1e-14).y[:, -1]
+    res = [decay(comm, "realizable-k-epsilon", n, nu=nu) for n in (20, 40, 80)]
+    ek = [abs(k - ref[0]) for k, _ in res]
+    ee = [abs(e - ref[1]) for _, e in res]
+    # k's order approaches 1 from above (1.27, 1.17, 1.09, 1.05 for n = 10 ... 160)
+    assert 0.95 < orders(ek)[-1] < 1.15 and 0.95 < orders(ee)[-1] < 1.05
+    # and the viscous sink is really in: without it ε would decay faster (standard form, C2 1.9)
+    no_visc = solve_ivp(lambda t, y: [-y[1], -C2 * y[1] ** 2 / y[0]], (0, 1), [1.0, 1.0],
+                        rtol=1e-11).y[:, -1]
+    assert abs(res[-1][1] - ref[1]) < 0.2 * abs(no_visc[1] - ref[1])
+
+
+@pytest.mark.mpi
+def test_eddy_viscosity_adds_to_the_molecular_one(comm):
+    """Pressure-driven channel with μ = 0.03 and a uniform μ_t = 0.02 (a DG0 Function, as the
+    k-ε model provides) is the laminar Poiseuille flow of μ = 0.05 (P2-P1 exact)."""
+    tm = box(comm, [0.0, 0.0], [1.0, 0.5], [6, 4])
+    specs = {"xmin": ff.Outlet(pressure=1.0, backflow=0.0), "xmax": ff.Outlet(),
+             "ymin": ff.NoSlip(), "ymax": ff.NoSlip()}
+    V0 = dx.functionspace(tm.mesh, dx.element("DG", tm.mesh, 0))
+    mu_t = dx.dolfinx.fem.Function(V0)
+    mu_t.x.array[:] = 0.02
+    params = ff.FluidParams(density=1.0, viscosity=0.03, element="P2-P1", steady=True)
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, specs, eddy_viscosity=mu_t)
+    s.solve_steady()
+    u = s.velocity()
+    X = u.function_space.tabulate_dof_coordinates()
+    U = u.x.array.reshape(-1, 2)
+    y = X[:, 1]
+    assert np.allclose(U[:, 0], y * (0.5 - y) / (2 * 0.05), atol=1e-10)
+
+
+@pytest.mark.mpi
+def test_very_high_inlet_intensity_stays_positive_and_finite(comm):
+    """A 50 % intensity inlet into nearly laminar fluid, u = 10 m/s on a coarse mesh, 60 steps:
+    k, ε stay >= their floors and finite; the floor counter says how often they were used."""
+    tm = box(comm, [0.0, 0.0], [1.0, 0.2], [20, 4])
+    msh = tm.mesh
+    u = dx.dolfinx.fem.Constant(msh, np.array([10.0, 0.0]))
+    k_in, e_in = inlet_values(10.0, 0.5, 0.07 * 0.4)
+    inlet = tm.facet_tags.find(tm.facet_names["xmin"])
+    ke = KEpsilon(msh, u, "k-epsilon", rho=900.0, mu=0.005, dirichlet=[(inlet, k_in, e_in)],
+                  k0=1e-8, eps0=1e-8)
+    for _ in range(60):
+        ke.step(0.01)
+    c = ke.c
+    for f, lo in ((ke.k, c.k_min), (ke.eps, c.eps_min)):
+        assert np.all(np.isfinite(f.x.array)) and f.x.array.min() >= lo
+    # the front has crossed the 1 m channel (60 x 0.01 s x 10 m/s = 6 m): k at the outlet is up
+    X = ke.V.tabulate_dof_coordinates()
+    out = np.isclose(X[:, 0], 1.0)
+    kmax = comm.allreduce(float(ke.k.x.array[out].max()) if np.any(out) else 0.0, op=dx.MPI.MAX)
+    assert kmax > 0.01 * k_in
+    assert ke.floored >= 0  # reported, whatever it is (printed by the scene summary)
+    mu_t = ke.mu_t.x.array
+    assert np.all(np.isfinite(mu_t)) and mu_t.min() >= 0
+
+
+def test_inlet_values_and_bad_inputs():
+    k, e = inlet_values(22.0, 0.05, 0.07 * 0.02)
+    assert k == pytest.approx(1.5 * (0.05 * 22.0) ** 2)
+    assert e == pytest.approx(0.09**0.75 * k**1.5 / 0.0014)
+    with pytest.raises(FluidError, match="intensity"):
+        inlet_values(22.0, 0.0, 0.01)
+    with pytest.raises(FluidError, match="turbulence"):
+        constants("spalart-allmaras")
+
+
+def test_realizable_c_mu_is_0_09_like_in_equilibrium_shear():
+    """For simple shear at the equilibrium S k/ε ≈ 3.3 (log layer) C_μ is close to 0.09, and
+    at rest it tends to 1/A0 = 0.25 (Shih et al. 1995)."""
+    from fem_fluid.turbulence import c_mu_realizable
+
+    msh = box(dx.MPI.COMM_SELF, [0.0, 0.0], [1.0, 1.0], [1, 1]).mesh
+    x = ufl.SpatialCoordinate(msh)
+    for shear, kk, ee, expect, tol in ((1.0, 1.0, 1.0 / 3.3, 0.09, 0.012),
+                                       (1e-8, 1.0, 1.0, 0.25, 1e-6)):
+        u = ufl.as_vector((shear * x[1], 0.0))
+        c = c_mu_realizable(u, kk, ee, 4.0)
+        val = dx.dolfinx.fem.assemble_scalar(dx.form(c * ufl.dx))
+        assert val == pytest.approx(expect, abs=tol)
