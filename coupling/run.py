@@ -152,6 +152,13 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print) ->
                     "wall_solve_s": st.wall_s, "wall_total_s": time.perf_counter() - wall0,
                     "fields": os.path.abspath(fields.filename),
                     "history": os.path.abspath(os.path.join(out, "history.csv"))})
+    ke = solver.turbulence
+    if ke is not None:
+        names = [n for n, _, _ in solver.bc.wall_functions]
+        summary.update({"turbulence": sc.fluid.params.turbulence,
+                        "turbulence_floored_dofs": ke.floored,
+                        "y_star": {names[i]: {"min": lo, "mean": m, "max": hi}
+                                   for i, (lo, m, hi) in ke.y_star().items()}})
     if comm.rank == 0:
         write_json_atomic(os.path.join(out, "summary.json"), summary)
     return summary

@@ -16,7 +16,7 @@ import types
 import typing
 from dataclasses import dataclass
 
-from fem_fluid.boundary import NoSlip, Outlet, Slip, VelocityInlet
+from fem_fluid.boundary import NoSlip, Outlet, Slip, VelocityInlet, WallFunction
 from fem_fluid.errors import FluidError
 from fem_fluid.params import FluidParams, SolverOptions, Stabilisation
 from meshes.load import MeshError
@@ -230,6 +230,7 @@ BOUNDARY_TYPES = {
     "velocity-inlet": VelocityInlet,
     "no-slip": NoSlip,
     "slip": Slip,
+    "wall-function": WallFunction,
     "outlet": Outlet,
     "pressure-outlet": Outlet,
 }

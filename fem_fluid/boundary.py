@@ -33,7 +33,9 @@ class VelocityInlet:
     result a (gdim, N) array; with ``"ufl"`` x is the SpatialCoordinate, t a Constant, and the
     result a UFL vector).  The flow goes along ``direction`` (normalised) or, if None, along the
     inward normal.  ``ramp_time > 0`` multiplies the value by a ramp from 0 to 1 over that time:
-    ``cosine`` (1 - cos(pi t/T))/2 or ``linear`` t/T.
+    ``cosine`` (1 - cos(pi t/T))/2 or ``linear`` t/T.  With a turbulence model the inlet k and ε
+    come from ``turbulence_intensity`` I and ``turbulence_length`` ℓ (default 0.07 x the
+    hydraulic diameter: the inlet length in 2D, 4A/P in 3D): k = 3/2 (I U)², ε = C_μ^¾ k^{3/2}/ℓ.
     """
 
     profile: str = "uniform"
@@ -43,8 +45,14 @@ class VelocityInlet:
     function_kind: str = "numpy"
     ramp_time: float = 0.0
     ramp: str = "cosine"
+    turbulence_intensity: float = 0.05
+    turbulence_length: float = 0.0
 
     def __post_init__(self):
+        require(0 < self.turbulence_intensity <= 1, "turbulence_intensity",
+                self.turbulence_intensity, "in (0, 1] (u'/U; used with a turbulence model)")
+        require(self.turbulence_length >= 0, "turbulence_length", self.turbulence_length,
+                "must be >= 0 (m; 0: 0.07 x the inlet's hydraulic diameter)")
         require(self.profile in PROFILES or callable(self.profile), "profile", self.profile,
                 f"one of {PROFILES}")
         require(math.isfinite(self.velocity), "velocity", self.velocity, "must be finite (m/s)")
@@ -98,7 +106,27 @@ class Outlet:
                 f"one of {OUTLET_CONDITIONS}")
 
 
-BoundarySpec = VelocityInlet | NoSlip | Slip | Outlet
+@dataclass(frozen=True)
+class WallFunction:
+    """A turbulent wall seen through the log law, applied weakly (Kuzmin, Mierka & Turek 2007,
+    Int. J. Comput. Sci. Math. 1:193): u·n = 0 and the tangential traction
+    τ_w = -ρ (u_τ / u⁺) u, with u_τ = C_μ^¼ k^½ (from the k-ε model), u⁺ = ln(E y*)/κ and
+    y* = max(u_τ δ/ν, 11.06) (the scalable limiter: a wall node never sits in the viscous
+    sublayer, so fine meshes stay valid).  ``distance`` δ (m) is the distance of the
+    computational boundary from the real wall.  Like ``slip``, the normal component is set
+    strongly, so the wall must be a plane normal to a coordinate axis."""
+
+    distance: float = 1e-3
+    kappa: float = 0.41
+    E: float = 9.8
+
+    def __post_init__(self):
+        require(self.distance > 0, "distance", self.distance, "must be > 0 (m)")
+
+
+Y_STAR_MIN = 11.06  # where the viscous and log laws meet: y* = ln(E y*)/κ for E 9.8, κ 0.41
+
+BoundarySpec = VelocityInlet | NoSlip | Slip | Outlet | WallFunction
 
 
 class _Geometry:
@@ -150,7 +178,8 @@ class BoundaryConditions:
     """Dirichlet BCs and natural boundary terms of the mixed space ``W`` for named specs."""
 
     def __init__(self, W, V, V_to_W, facet_tags, tag_names: dict[str, int],
-                 specs: dict[str, BoundarySpec], model: str, rho, mu, alpha, u, p, v):
+                 specs: dict[str, BoundarySpec], model: str, rho, mu, alpha, u, p, v,
+                 nu_molecular: float | None = None):
         msh = W.mesh
         self.msh = msh
         fdim = msh.topology.dim - 1
@@ -163,11 +192,15 @@ class BoundaryConditions:
         self.t = dx.dolfinx.fem.Constant(msh, dx.ScalarType(0.0))
         self.natural = None
         self.outlets: list[str] = []
+        self.inlet_facets: list[tuple[str, VelocityInlet, np.ndarray]] = []
+        self.u_tau = None  # friction velocity on wall-function walls (set by the k-ε model)
+        self.wall_functions: list[tuple[str, WallFunction, np.ndarray]] = []
         inlet_bcs, wall_bcs = [], []
         for name, spec in specs.items():
             tag = tag_names[name]
             facets = facet_tags.indices[facet_tags.values == tag]
             if isinstance(spec, VelocityInlet):
+                self.inlet_facets.append((name, spec, facets))
                 g = dx.dolfinx.fem.Function(V, name=f"inlet_{name}")
                 dofs = dx.dolfinx.fem.locate_dofs_topological((W.sub(0), V), fdim, facets)
                 self._inlets.append(self._inlet(name, spec, g, dofs[1], geom, facets))
@@ -178,6 +211,17 @@ class BoundaryConditions:
                 wall_bcs.append(dx.dolfinx.fem.dirichletbc(g, dofs, W.sub(0)))
             elif isinstance(spec, Slip):
                 wall_bcs.append(self._slip(name, W, fdim, facets, geom))
+            elif isinstance(spec, WallFunction):
+                wall_bcs.append(self._slip(name, W, fdim, facets, geom))
+                if self.u_tau is None:
+                    P1 = dx.functionspace(msh, dx.element("Lagrange", msh, 1))
+                    self.u_tau = dx.dolfinx.fem.Function(P1, name="u_tau")
+                self.wall_functions.append((name, spec, facets))
+                nu = nu_molecular if nu_molecular is not None else mu / rho
+                ystar = ufl.max_value(self.u_tau * spec.distance / nu, Y_STAR_MIN)
+                uplus = ufl.ln(spec.E * ystar) / spec.kappa
+                term = rho * alpha * (self.u_tau / uplus) * ufl.dot(u, v) * ds(tag)
+                self.natural = term if self.natural is None else self.natural + term
             elif isinstance(spec, Outlet):
                 self.outlets.append(name)
                 p0 = dx.dolfinx.fem.Constant(msh, dx.ScalarType(spec.pressure))

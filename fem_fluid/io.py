@@ -10,7 +10,8 @@ from . import _dolfinx as dx
 
 
 class FieldOutput:
-    """Velocity and pressure of a :class:`FluidSolver` for ParaView.
+    """Velocity and pressure (and k, ε, μ_t with a turbulence model) of a :class:`FluidSolver`
+    for ParaView.
 
     Both are interpolated to Lagrange functions of the mesh's geometry degree (what XDMF requires
     and what VTX shows best), and written to ``path`` + ``.bp`` (VTX, where DOLFINx has ADIOS2)
@@ -26,12 +27,22 @@ class FieldOutput:
         self.solver = solver
         self.u = dx.dolfinx.fem.Function(Vo, name="velocity")
         self.p = dx.dolfinx.fem.Function(Qo, name="pressure")
-        self._w = dx.field_writer(msh.comm, path, [self.u, self.p])
+        out = [self.u, self.p]
+        self.turb = []
+        if solver.turbulence is not None:  # k, ε and μ_t (interpolated) with a turbulence model
+            ke = solver.turbulence
+            for src, name in ((ke.k, "k"), (ke.eps, "epsilon"), (ke.mu_t, "mu_t")):
+                f = dx.dolfinx.fem.Function(Qo, name=name)
+                self.turb.append((f, src))
+                out.append(f)
+        self._w = dx.field_writer(msh.comm, path, out)
         self.filename = self._w.filename
 
     def write(self, t: float) -> None:
         self.u.interpolate(self.solver.velocity())
         self.p.interpolate(self.solver.pressure())
+        for f, src in self.turb:
+            f.interpolate(src)
         self._w.write(t)
 
     def close(self) -> None:

@@ -92,7 +92,9 @@ class FluidParams:
 
     ``model``: VANS model "A" or "B" (Zhou et al. 2010, J. Fluid Mech. 661); with no void fraction
     both reduce to incompressible Navier-Stokes.  ``alpha_dt``: include the ∂α_f/∂t term of the
-    continuity equation (needs a transient run).
+    continuity equation (needs a transient run).  ``turbulence``: "none", "k-epsilon" (Launder &
+    Spalding 1974) or "realizable-k-epsilon" (Shih et al. 1995), stepped after each flow step
+    (segregated); a steady turbulent flow is the end of a transient (pseudo-time) run.
     """
 
     density: float = 1.0
@@ -104,6 +106,7 @@ class FluidParams:
     scheme: str = "bdf2"
     gravity: tuple = ()
     alpha_dt: bool = True
+    turbulence: str = "none"
     stabilisation: Stabilisation = field(default_factory=Stabilisation)
     solver: SolverOptions = field(default_factory=SolverOptions)
 
@@ -116,6 +119,10 @@ class FluidParams:
         require(self.model in MODELS, "model", self.model, f"one of {MODELS}")
         require(self.scheme in SCHEMES, "scheme", self.scheme, f"one of {SCHEMES}")
         require(math.isfinite(self.dt) and self.dt > 0, "dt", self.dt, "must be a finite number > 0 (s)")
+        turb = ("none", "k-epsilon", "realizable-k-epsilon")
+        require(self.turbulence in turb, "turbulence", self.turbulence, f"one of {turb}")
+        require(self.turbulence == "none" or not self.steady, "turbulence", self.turbulence,
+                "needs a transient run (steady = false; run to a steady state in pseudo-time)")
         require(all(isinstance(g, (int, float)) and math.isfinite(g) for g in self.gravity),
                 "gravity", self.gravity, "a list of finite numbers, one per dimension (m/s^2)")
 

@@ -139,6 +139,13 @@ class FluidSolver:
         mu = params.viscosity
         self.rho_c = fem.Constant(msh, dx.ScalarType(rho))
         self.mu_c = fem.Constant(msh, dx.ScalarType(mu))
+        self.turbulence = None
+        if params.turbulence != "none":
+            if eddy_viscosity is not None:
+                raise FluidError(f"turbulence = {params.turbulence!r} computes the eddy viscosity; "
+                                 "do not pass eddy_viscosity as well")
+            eddy_viscosity = fem.Function(dx.functionspace(msh, dx.element("DG", msh, 0)),
+                                          name="mu_t")
         self.eddy_viscosity = eddy_viscosity
         mu_eff = self.mu_c if eddy_viscosity is None else self.mu_c + eddy_viscosity
         model = params.model
@@ -208,7 +215,8 @@ class FluidSolver:
             return F
 
         self.bc = BoundaryConditions(W, self.V, self.V_to_W, facet_tags, facet_names, boundaries,
-                                     model, self.rho_c, mu_eff, a, u, p, v)
+                                     model, self.rho_c, mu_eff, a, u, p, v,
+                                     nu_molecular=params.viscosity / params.density)
         F = residual(u)
         if self.bc.natural is not None:
             F += self.bc.natural
@@ -228,10 +236,37 @@ class FluidSolver:
         self._force_phi = fem.Function(W)
         self._force_form = None
         self._force_tag = None
+        if params.turbulence != "none":
+            self.turbulence = self._turbulence_model(u, a, facet_tags, facet_names)
         self._setup_snes()
         self.setup_s = time.perf_counter() - t0
 
     # --- set-up helpers -----------------------------------------------------------------------
+    def _turbulence_model(self, u, alpha, facet_tags, facet_names):
+        """The k-ε model on this solver's velocity, with inlet values from each inlet's
+        intensity and length scale and the wall functions of the ``wall-function`` walls."""
+        from .turbulence import KEpsilon, constants, inlet_values
+
+        msh, p = self.msh, self.params
+        c = constants(p.turbulence)
+        ds = ufl.Measure("ds", domain=msh, subdomain_data=facet_tags)
+        one = fem.Constant(msh, dx.ScalarType(1.0))
+        dirichlet = []
+        for name, spec, facets in self.bc.inlet_facets:
+            ell = spec.turbulence_length
+            if ell == 0.0:
+                area = self.comm.allreduce(fem.assemble_scalar(
+                    dx.form(one * ds(facet_names[name]))), op=dx.MPI.SUM)
+                d_h = area if self.gdim == 2 else np.sqrt(4 * area / np.pi)
+                ell = 0.07 * d_h
+            k_in, e_in = inlet_values(abs(spec.velocity), spec.turbulence_intensity, ell, c.c_mu)
+            dirichlet.append((facets, k_in, e_in))
+        k0, e0 = (dirichlet[0][1], dirichlet[0][2]) if dirichlet else (1e-6, 1e-6)
+        walls = [(facets, spec) for _, spec, facets in self.bc.wall_functions]
+        return KEpsilon(msh, u, p.turbulence, p.density, p.viscosity, alpha=alpha,
+                        dirichlet=dirichlet, walls=walls, u_tau=self.bc.u_tau, k0=k0, eps0=e0,
+                        consts=c, mu_t=self.eddy_viscosity)
+
     def _pressure_pin(self):
         """Fix the pressure at one dof when no boundary sets its level (pure velocity BCs).
 
@@ -409,6 +444,8 @@ class FluidSolver:
             raise
         self.w_nm1.x.array[:] = self.w_n.x.array
         self.w_n.x.array[:] = self.w.x.array
+        if self.turbulence is not None:  # segregated: k and ε on the new velocity, then μ_t
+            self.turbulence.step(dt)
         if self._alpha_hist is not None:
             a_n, a_nm1 = self._alpha_hist
             a_nm1.x.array[:] = a_n.x.array

@@ -36,6 +36,7 @@ import numpy as np
 import ufl
 
 from . import _dolfinx as dx
+from .boundary import Y_STAR_MIN
 from .errors import FluidError
 
 fem = dx.dolfinx.fem
@@ -141,13 +142,21 @@ class KEpsilon:
         rho, mu: fluid density and dynamic viscosity.
         alpha: void fraction (None: 1).
         dirichlet: list of (facets, k value, ε value) for inlets (values: numbers).
+        walls: list of (facets, :class:`boundary.WallFunction`): k has zero flux there and ε
+            its log-layer value C_μ^¾ k^{3/2} / (κ δ) at the wall nodes.
+        u_tau: the fluid solver's friction-velocity Function (``FluidSolver.bc.u_tau``), set to
+            C_μ^¼ k^½ after every step.
         k0, eps0: initial fields (numbers).
         consts: override of the model constants.
+        mu_t: a DG0 Function to hold the eddy viscosity (e.g. the one the fluid solver's forms
+            use); a new one if None.
     """
 
     def __init__(self, msh, u, model: str, rho: float, mu: float, alpha=None, dirichlet=(),
-                 k0: float = 1e-4, eps0: float = 1e-4, consts: Constants | None = None):
+                 walls=(), u_tau=None, k0: float = 1e-4, eps0: float = 1e-4,
+                 consts: Constants | None = None, mu_t=None):
         self.msh, self.model = msh, model
+        self.nu = mu / rho
         c = consts or constants(model)
         self.c = c
         self.V = dx.functionspace(msh, dx.element("Lagrange", msh, 1))
@@ -209,19 +218,51 @@ class KEpsilon:
             dofs = fem.locate_dofs_topological(V, fdim, facets)
             bcs_k.append(fem.dirichletbc(dx.ScalarType(kv), dofs, V))
             bcs_e.append(fem.dirichletbc(dx.ScalarType(ev), dofs, V))
+        self._walls = []
+        for facets, wf in walls:
+            dofs = fem.locate_dofs_topological(V, fdim, facets)
+            g = fem.Function(V)
+            self._walls.append((dofs, wf, g))
+            bcs_e.append(fem.dirichletbc(g, dofs))
+        self.u_tau = u_tau
+        if u_tau is not None:
+            self._u_tau_interp = dx.expression(c.c_mu**0.25 * ufl.sqrt(ufl.max_value(self.k, 0.0)),
+                                               u_tau.function_space)
         self._k = _Linear(a_k, L_k, self.k, bcs_k, "vansdem_k_", msh.comm)
         self._e = _Linear(a_e, L_e, self.eps, bcs_e, "vansdem_eps_", msh.comm)
-        self.DG0 = dx.functionspace(msh, dx.element("DG", msh, 0))
-        self.mu_t = fem.Function(self.DG0, name="mu_t")
+        self.DG0 = (dx.functionspace(msh, dx.element("DG", msh, 0)) if mu_t is None
+                    else mu_t.function_space)
+        self.mu_t = fem.Function(self.DG0, name="mu_t") if mu_t is None else mu_t
         self._mu_t_interp = dx.expression(self.mu_t_expr, self.DG0)
         self._ever = np.zeros(len(self.k.x.array), dtype=bool)
         self.update_mu_t()
+        if u_tau is not None:
+            u_tau.interpolate(self._u_tau_interp)
 
     @property
     def floored(self) -> int:
         """How many dofs (k or ε, owned) were ever raised to their floor."""
         n_own = self.V.dofmap.index_map.size_local
         return self.msh.comm.allreduce(int(np.count_nonzero(self._ever[:n_own])), op=dx.MPI.SUM)
+
+    def y_star(self) -> dict:
+        """Per wall-function wall: (min, mean, max) of y* = u_τ δ/ν over its nodes (owned)."""
+        out = {}
+        if self.u_tau is None:
+            return out
+        comm = self.msh.comm
+        n_own = self.V.dofmap.index_map.size_local
+        for i, (dofs, wf, _) in enumerate(self._walls):
+            d = dofs[dofs < n_own]
+            ys = self.u_tau.x.array[d] * wf.distance / self.nu
+            n = comm.allreduce(len(ys), op=dx.MPI.SUM)
+            if n == 0:
+                continue
+            lo = comm.allreduce(float(ys.min()) if len(ys) else np.inf, op=dx.MPI.MIN)
+            hi = comm.allreduce(float(ys.max()) if len(ys) else -np.inf, op=dx.MPI.MAX)
+            mean = comm.allreduce(float(ys.sum()), op=dx.MPI.SUM) / n
+            out[i] = (lo, mean, hi)
+        return out
 
     def update_mu_t(self) -> None:
         self.mu_t.interpolate(self._mu_t_interp)
@@ -233,6 +274,15 @@ class KEpsilon:
         self.eps_n.x.array[:] = self.eps.x.array
         its = self._k.solve()
         self._floor(self.k, self.c.k_min)
+        c = self.c
+        for dofs, wf, g in self._walls:
+            # ε of the log layer, C_μ^¾ k^{3/2}/(κ y), at y = δ, or at the edge of the viscous
+            # sublayer (y* = 11.06) where δ lies inside it: the scalable wall function's limiter,
+            # the same one the wall traction uses
+            kw = self.k.x.array[dofs]
+            u_tau = c.c_mu**0.25 * np.sqrt(kw)
+            y = np.maximum(wf.distance, Y_STAR_MIN * self.nu / np.maximum(u_tau, 1e-300))
+            g.x.array[dofs] = c.c_mu**0.75 * kw**1.5 / (wf.kappa * y)
         its_e = self._e.solve()
         self._floor(self.eps, self.c.eps_min)
         if not (np.all(np.isfinite(self.k.x.array)) and np.all(np.isfinite(self.eps.x.array))):
@@ -241,6 +291,8 @@ class KEpsilon:
         self.k_n.x.array[:] = self.k.x.array
         self.eps_n.x.array[:] = self.eps.x.array
         self.update_mu_t()
+        if self.u_tau is not None:
+            self.u_tau.interpolate(self._u_tau_interp)
         return its, its_e
 
     def _floor(self, f, lo: float) -> None:

@@ -3,6 +3,7 @@ reference (realizable), the eddy viscosity in the momentum equation, positivity 
 and input errors."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -131,3 +132,34 @@ def test_realizable_c_mu_is_0_09_like_in_equilibrium_shear():
         c = c_mu_realizable(u, kk, ee, 4.0)
         val = dx.dolfinx.fem.assemble_scalar(dx.form(c * ufl.dx))
         assert val == pytest.approx(expect, abs=tol)
+
+
+@pytest.mark.parametrize("re_b, ny", [(3e4, 6), (1e5, 12)])
+def test_channel_skin_friction_matches_dean(comm, re_b, ny):
+    """Developed half channel with wall functions (benchmarks/turbulence_channel.py): Cf within
+    5 % of Dean's 0.073 Re_b^-0.25 (measured -2.1 % and -0.9 %, y+ 97 and 158)."""
+    import os
+    import sys
+
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
+    from turbulence_channel import channel
+
+    r = channel(comm, re_b, "k-epsilon", ny)
+    assert abs(r["error"]) < 0.05 and r["floored"] == 0
+    assert 30 < r["y_plus"] < 300  # the log layer, where the wall function holds
+
+
+def test_a_turbulent_scene_reports_y_star_and_floors(tmp_path):
+    from coupling.run import run_scene
+    from coupling.scene import load_scene
+
+    src = os.path.join(os.path.dirname(os.path.dirname(__file__)), "scenes", "channel_ke.toml")
+    text = open(src).read().replace("end_time = 40.0", "end_time = 3.0")
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    summary = run_scene(load_scene(str(path)), output_dir=str(tmp_path / "out"),
+                        comm=dx.MPI.COMM_WORLD)
+    assert summary["turbulence"] == "realizable-k-epsilon"
+    assert summary["turbulence_floored_dofs"] == 0
+    ys = summary["y_star"]["bottom"]
+    assert 11.06 <= ys["min"] <= ys["mean"] <= ys["max"] < 1e3
