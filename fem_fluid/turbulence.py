@@ -108,10 +108,16 @@ class _Linear:
         ksp = PETSc.KSP().create(comm)
         ksp.setOptionsPrefix(prefix)
         opts = PETSc.Options()
-        # small scalar systems: GMRES with (block) ILU on each rank is robust for the
-        # diagonally dominant transport-reaction operators here
-        for k, v in {"ksp_type": "gmres", "ksp_rtol": 1e-10, "ksp_atol": 1e-14,
-                     "ksp_max_it": 2000, "pc_type": "bjacobi", "sub_pc_type": "ilu"}.items():
+        # scalar systems, a fraction of the flow system's size: a direct solve (MUMPS, or
+        # SuperLU_dist) is cheap next to the flow step and cannot break down, which GMRES/ILU
+        # did on the step's shear layer (SUPG makes the matrix non-M)
+        from .solver import petsc_has
+
+        lu = next((p for p in ("mumps", "superlu_dist") if petsc_has("lu", p)), None)
+        defaults = {"ksp_type": "preonly", "pc_type": "lu"}
+        if lu:
+            defaults["pc_factor_mat_solver_type"] = lu
+        for k, v in defaults.items():
             if not opts.hasName(prefix + k):
                 opts[prefix + k] = v
         ksp.setOperators(self.A)

@@ -10,7 +10,7 @@ boundaries; lengths in metres.
 * ``bfs``: 2D backward-facing step in the proportions of Driver & Seegmiller 1985 (AIAA J.
   23:163): step height h, inlet channel 8 h, so the expansion ratio is 9/8 = 1.125; ``inlet``
   ``upstream_length`` before the step, ``outlet`` ``downstream_length`` after it; ``top``,
-  ``step`` (the upstream floor and the step face), ``floor`` (downstream, where the flow
+  ``upstream_floor``, ``step`` (the step face), ``floor`` (downstream, where the flow
   reattaches about 6 h behind the step).
 * ``bed``: fluidised-bed column, a box or a cylinder (axis z); ``inlet`` (distributor, z = 0),
   ``outlet`` (z = height), ``wall``.
@@ -135,7 +135,7 @@ def bfs(gmsh, step_height, upstream_length, downstream_length, level):
     occ.addPlaneSurface([occ.addCurveLoop(lines)])
     occ.synchronize()
     _tag(gmsh, 2, {"inlet": [lines[5]], "outlet": [lines[3]], "top": [lines[4]],
-                   "floor": [lines[2]], "step": [lines[0], lines[1]]})
+                   "floor": [lines[2]], "step": [lines[1]], "upstream_floor": [lines[0]]})
     # finer near the step corner and the floor, where the shear layer and reattachment are
     f = gmsh.model.mesh.field
     from .benchmarks import _set_number

@@ -125,7 +125,7 @@ def test_bad_device_parameters_are_named(bad, what):
 
 
 TAGS = {"channel": {"inlet", "outlet", "bottom", "top"}, "pipe": {"inlet", "outlet", "wall"},
-        "bfs": {"inlet", "outlet", "top", "floor", "step"}, "bed": {"inlet", "outlet", "wall"},
+        "bfs": {"inlet", "outlet", "top", "floor", "step", "upstream_floor"}, "bed": {"inlet", "outlet", "wall"},
         "closed-box": {f"{a}{s}" for a in "xyz" for s in ("min", "max")},
         "dfg-2d": {"inlet", "outlet", "walls", "cylinder"},
         "dfg-3d": {"inlet", "outlet", "walls", "cylinder"}}
@@ -138,7 +138,8 @@ def test_benchmark_geometries_are_tagged_and_measure_right(name):
     assert set(st["areas"]) == TAGS[name] and st["quality_min"] > 0.1
     exact = {"channel": (1.0 * 0.1, {"inlet": 0.1, "top": 1.0}),
              "pipe": (math.pi * 0.05**2, {"inlet": math.pi * 0.05**2, "wall": 2 * math.pi * 0.05}),
-             "bfs": ((4 * 8 + 30 * 9) * 0.0127**2, {"inlet": 8 * 0.0127, "step": 5 * 0.0127,
+             "bfs": ((4 * 8 + 30 * 9) * 0.0127**2, {"inlet": 8 * 0.0127, "step": 0.0127,
+                                                   "upstream_floor": 4 * 0.0127,
                                                    "floor": 30 * 0.0127}),
              "bed": (math.pi * 0.05**2 * 0.5, {"inlet": math.pi * 0.05**2}),
              "closed-box": (1e-3, {"xmin": 0.01, "zmax": 0.01}),

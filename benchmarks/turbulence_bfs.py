@@ -1,0 +1,127 @@
+"""Backward-facing step (Driver & Seegmiller 1985; NASA TMR case): reattachment length of the
+k-ε models with wall functions against the experiment (x_r = 6.26 ± 0.10 H; two-equation models
+give about 5-6.5 H), against wall time.
+
+Step height H = 12.7 mm, inlet channel 8 H (expansion ratio 1.125), 4 H upstream, 30 H
+downstream (``meshes`` generator ``bfs``); Re_H = U H / ν = 36,000 with a uniform inlet U and 5 %
+intensity (the experiment had a developed boundary layer of about 1.5 H at the step: a uniform
+inlet over only 4 H is a simplification of this benchmark); wall functions on every wall with δ
+half the local mesh size; BDF1 pseudo-time to t = 3 s (about 7 flow-throughs of the domain).
+x_r is where the floor's (slip) velocity changes sign the last time behind the step.
+
+    python3 benchmarks/turbulence_bfs.py [--quick]
+
+Writes benchmarks/results/turbulence_bfs.csv and .png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import numpy as np  # noqa: E402
+
+import fem_fluid as ff  # noqa: E402
+from fem_fluid import _dolfinx as dx  # noqa: E402
+from meshes.generators import load  # noqa: E402
+
+RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
+H = 0.0127
+X_R_EXPERIMENT = 6.26
+
+
+def reattachment(x, ux):
+    """Last sign change from negative to positive of the floor velocity (x sorted)."""
+    neg = np.flatnonzero(ux < 0)
+    if not len(neg) or neg[-1] + 1 >= len(x):
+        return float("nan")
+    i = neg[-1]
+    return float(x[i] + (x[i + 1] - x[i]) * (-ux[i]) / (ux[i + 1] - ux[i]))
+
+
+def bfs(comm, model: str, level: int, end_time: float = 3.0, dt: float = 0.005) -> dict:
+    U, re_h = 1.0, 36000.0
+    tm = load("bfs", comm, level=level)
+    delta = H / 4 * 0.5**level  # half the far-field mesh size H/2 * 0.5^level
+    wf = ff.WallFunction(distance=delta)
+    specs = {"inlet": ff.VelocityInlet(velocity=U, direction=(1.0, 0.0),
+                                       turbulence_length=0.07 * 16 * H),
+             "outlet": ff.Outlet(), "top": wf, "step": wf, "upstream_floor": wf, "floor": wf}
+    params = ff.FluidParams(density=1.0, viscosity=U * H / re_h, element="P1-P1", dt=dt,
+                            scheme="bdf1", turbulence=model)
+    t0 = time.perf_counter()
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, specs)
+    try:
+        for _ in range(int(round(end_time / dt))):
+            s.step()
+    except ff.FluidError as e:  # reported in the table, not hidden
+        return dict(model=model, level=level, cells=tm.num_cells(), x_r=float("nan"),
+                    error=float("nan"), wall_s=time.perf_counter() - t0,
+                    floored=s.turbulence.floored, failed=str(e).split(":")[0])
+    wall = time.perf_counter() - t0
+    X = s.V.tabulate_dof_coordinates()
+    u = s.velocity().x.array.reshape(-1, 2)
+    fl = np.isclose(X[:, 1], 0.0) & (X[:, 0] > 0)
+    xs = np.concatenate(comm.allgather(X[fl, 0]))
+    us = np.concatenate(comm.allgather(u[fl, 0]))
+    order = np.argsort(xs)
+    xr = reattachment(xs[order] / H, us[order])
+    return dict(model=model, level=level, cells=tm.num_cells(), x_r=xr,
+                error=xr / X_R_EXPERIMENT - 1, wall_s=wall, floored=s.turbulence.floored,
+                failed="")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=RESULTS)
+    args = ap.parse_args(argv)
+    comm = dx.MPI.COMM_WORLD
+    levels = (0,) if args.quick else (0, 1)
+    rows = []
+    for model in ("k-epsilon", "realizable-k-epsilon"):
+        for level in levels:
+            r = bfs(comm, model, level)
+            rows.append(r)
+            if comm.rank == 0:
+                print(f"{model:22s} level {level} ({r['cells']} cells): x_r = {r['x_r']:.2f} H "
+                      f"(experiment 6.26, {100 * r['error']:+.0f} %), {r['wall_s']:.0f} s, "
+                      f"floored {r['floored']} {r['failed']}", flush=True)
+    if comm.rank:
+        return
+    os.makedirs(args.out, exist_ok=True)
+    sfx = "_quick" if args.quick else ""
+    path = os.path.join(args.out, f"turbulence_bfs{sfx}.csv")
+    with open(path + ".tmp", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    os.replace(path + ".tmp", path)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for model, mk in (("k-epsilon", "o-"), ("realizable-k-epsilon", "s-")):
+        rs = [r for r in rows if r["model"] == model]
+        ax.plot([r["wall_s"] for r in rs], [r["x_r"] for r in rs], mk, label=model)
+    ax.axhspan(6.16, 6.36, color="0.85", label="experiment 6.26 ± 0.10 H")
+    ax.axhspan(5.0, 6.5, color="0.95", label="two-equation models, 5-6.5 H")
+    ax.set_xscale("log")
+    ax.set_xlabel("wall time (s, 1 rank)")
+    ax.set_ylabel("reattachment length x_r / H")
+    ax.set_title("Backward-facing step, Re_H = 36,000")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(os.path.join(args.out, f"turbulence_bfs{sfx}.png"), dpi=120)
+
+
+if __name__ == "__main__":
+    main()
