@@ -21,7 +21,6 @@ dem_peer_ratio.csv and dem_scaling.csv.  Installs LIGGGHTS with apt-get when it 
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import os
 import re
@@ -34,6 +33,8 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
+
+from _common import write_csv  # noqa: E402
 
 from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet, Walls  # noqa: E402
 
@@ -190,15 +191,6 @@ def run_vansdem(state: dict, steps: int) -> float:
 
 
 # --- driver ---------------------------------------------------------------------------------------------
-def write_csv(path, rows, columns):
-    with open(path + ".tmp", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    os.replace(path + ".tmp", path)
-
-
 def best(fn, repeat: int) -> float:
     return min(fn() for _ in range(max(1, repeat)))
 

@@ -13,7 +13,6 @@ St, cD,max, cL,max and wall time per unit of simulated time.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import sys
 import time
@@ -22,6 +21,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import fem_fluid as ff  # noqa: E402  (first: MPI before petsc4py)
 import numpy as np  # noqa: E402
+
+from _common import write_csv  # noqa: E402
 from coupling.postprocess import strouhal  # noqa: E402
 from fem_fluid import _dolfinx as dx  # noqa: E402
 from meshes.benchmarks import dfg_2d  # noqa: E402
@@ -77,15 +78,6 @@ def run_2d2(comm, element, level, order, end_time, dt=0.01):
                 cL_max=cl[late].max(), newton=s.stats.newton_iterations)
 
 
-def write_csv(path, rows, columns):
-    with open(path + ".tmp", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in r.items()})
-    os.replace(path + ".tmp", path)
-
-
 def plot(rows, path):
     import matplotlib
 
@@ -132,7 +124,7 @@ def main(argv=None):
     if comm.rank == 0:
         base = os.path.join(args.out, f"fluid_dfg{suffix}")
         write_csv(base + ".csv", rows, ["element", "level", "dofs", "ranks", "wall_s", "cD", "cL",
-                                        "err_cD", "err_cL"])
+                                        "err_cD", "err_cL"], digits=10)
         plot(rows, base + ".png")
 
     rows2 = []
@@ -146,7 +138,7 @@ def main(argv=None):
     if comm.rank == 0:
         write_csv(os.path.join(args.out, f"fluid_dfg_2d2{suffix}.csv"), rows2,
                   ["element", "level", "dofs", "ranks", "dt", "end_time", "wall_s",
-                   "wall_per_time_unit", "St", "cD_max", "cL_max", "newton"])
+                   "wall_per_time_unit", "St", "cD_max", "cL_max", "newton"], digits=10)
         say(f"results in {args.out}")
 
 

@@ -17,7 +17,6 @@ Writes benchmarks/results/turbulence_bfs.csv and .png.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import sys
 import time
@@ -25,6 +24,8 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
+
+from _common import pyplot, write_csv  # noqa: E402
 
 import fem_fluid as ff  # noqa: E402
 from fem_fluid import _dolfinx as dx  # noqa: E402
@@ -96,18 +97,8 @@ def main(argv=None):
         return
     os.makedirs(args.out, exist_ok=True)
     sfx = "_quick" if args.quick else ""
-    path = os.path.join(args.out, f"turbulence_bfs{sfx}.csv")
-    with open(path + ".tmp", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    os.replace(path + ".tmp", path)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    write_csv(os.path.join(args.out, f"turbulence_bfs{sfx}.csv"), rows)
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for model, mk in (("k-epsilon", "o-"), ("realizable-k-epsilon", "s-")):
         rs = [r for r in rows if r["model"] == model]

@@ -22,9 +22,10 @@ sinks linearised Patankar-style around the previous iterate (:math:`\rho\varepsi
 \rho(\varepsilon^n/k^n) k`, :math:`\rho\varepsilon^2/k \to \rho(\varepsilon^n/k^n)\varepsilon`)
 so that they enter the matrix with a positive sign and never drive k or ε negative by
 themselves; sources and μ_t are lagged.  SUPG with the residual of the linearised equation.
-What negativity remains (SUPG's overshoots) is floored at ``k_min``/``eps_min``, and the number
-of dofs that were ever floored is counted (:attr:`KEpsilon.floored`), so that a run can say
-whether floors shaped its solution.
+What negativity remains (SUPG's overshoots) is floored: k at ``k_min``, ε at the value where
+μ_t would exceed ``viscosity_ratio_max`` μ (and μ_t itself is capped there, as Fluent does);
+the number of dofs that were ever floored is counted (:attr:`KEpsilon.floored`), so that a run
+can say whether floors shaped its solution.
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ class Constants:
     E: float = 9.8
     k_min: float = 1e-12
     eps_min: float = 1e-14
+    viscosity_ratio_max: float = 1e5  # μ_t/μ cap (Fluent's default turbulent viscosity limit)
 
 
 def constants(model: str) -> Constants:
@@ -162,7 +164,7 @@ class KEpsilon:
                  walls=(), u_tau=None, k0: float = 1e-4, eps0: float = 1e-4,
                  consts: Constants | None = None, mu_t=None):
         self.msh, self.model = msh, model
-        self.nu = mu / rho
+        self.nu, self.rho, self.mu = mu / rho, rho, mu
         c = consts or constants(model)
         self.c = c
         self.V = dx.functionspace(msh, dx.element("Lagrange", msh, 1))
@@ -181,7 +183,10 @@ class KEpsilon:
             self.c_mu = c_mu_realizable(u, kn, en, c.a0)
         else:
             self.c_mu = c.c_mu
-        self.mu_t_expr = rho_c * self.c_mu * kn**2 / en  # lagged eddy viscosity (UFL)
+        # lagged eddy viscosity, capped at viscosity_ratio_max μ: where ε undershoots to its
+        # floor while k does not, ρ C_μ k²/ε would be 1e15 μ and wreck the flow solve
+        self.mu_t_expr = ufl.min_value(rho_c * self.c_mu * kn**2 / en,
+                                       c.viscosity_ratio_max * mu_c)
         S = strain(u)
         Pk = self.mu_t_expr * 2.0 * ufl.inner(S, S)
         h = ufl.CellDiameter(msh)
@@ -290,7 +295,9 @@ class KEpsilon:
             y = np.maximum(wf.distance, Y_STAR_MIN * self.nu / np.maximum(u_tau, 1e-300))
             g.x.array[dofs] = c.c_mu**0.75 * kw**1.5 / (wf.kappa * y)
         its_e = self._e.solve()
-        self._floor(self.eps, self.c.eps_min)
+        # ε's floor follows k: the ε at which μ_t (with the standard C_μ) reaches its cap
+        self._floor(self.eps, np.maximum(
+            c.eps_min, self.rho * c.c_mu * self.k.x.array**2 / (c.viscosity_ratio_max * self.mu)))
         if not (np.all(np.isfinite(self.k.x.array)) and np.all(np.isfinite(self.eps.x.array))):
             raise FluidError("k-ε step produced NaN/Inf")
         # μ_t from the new k, ε: the lagged fields are what the expression reads
@@ -301,8 +308,8 @@ class KEpsilon:
             self.u_tau.interpolate(self._u_tau_interp)
         return its, its_e
 
-    def _floor(self, f, lo: float) -> None:
+    def _floor(self, f, lo) -> None:
         low = f.x.array < lo
         if np.any(low):
-            f.x.array[low] = lo
+            f.x.array[low] = lo if np.isscalar(lo) else lo[low]
             self._ever |= low

@@ -163,3 +163,15 @@ def test_a_turbulent_scene_reports_y_star_and_floors(tmp_path):
     assert summary["turbulence_floored_dofs"] == 0
     ys = summary["y_star"]["bottom"]
     assert 11.06 <= ys["min"] <= ys["mean"] <= ys["max"] < 1e3
+
+
+def test_eddy_viscosity_is_capped_where_epsilon_collapses(comm):
+    """k = 1 with ε at its floor would give μ_t = 0.09/1e-14 = 9e12 μ; the cap holds it at
+    1e5 μ, and the ε floor follows k so that the next step starts from that ratio."""
+    tm = box(comm, [0.0, 0.0], [1.0, 1.0], [2, 2])
+    u = dx.dolfinx.fem.Constant(tm.mesh, np.zeros(2))
+    ke = KEpsilon(tm.mesh, u, "k-epsilon", rho=1.0, mu=1e-3, k0=1.0, eps0=1e-14)
+    assert np.allclose(ke.mu_t.x.array, 1e5 * 1e-3)
+    ke.step(1e-3)
+    assert np.all(ke.eps.x.array >= 0.09 * ke.k.x.array**2 / (1e5 * 1e-3) * (1 - 1e-12))
+    assert ke.floored > 0
