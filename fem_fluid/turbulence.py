@@ -151,7 +151,8 @@ class KEpsilon:
         alpha: void fraction (None: 1).
         dirichlet: list of (facets, k value, ε value) for inlets (values: numbers).
         walls: list of (facets, :class:`boundary.WallFunction`): k has zero flux there and ε
-            its log-layer value C_μ^¾ k^{3/2} / (κ δ) at the wall nodes.
+            its log-layer value C_μ^¾ k^{3/2} / (κ y) at the wall nodes, y = δ or, if δ lies in
+            the viscous sublayer, the distance where y* = 11.06.
         u_tau: the fluid solver's friction-velocity Function (``FluidSolver.bc.u_tau``), set to
             C_μ^¼ k^½ after every step.
         k0, eps0: initial fields (numbers).

@@ -27,6 +27,16 @@ def decay(comm, model, n, nu=0.01, t_end=1.0):
     return k.mean(), e.mean()
 
 
+def _channel():
+    """The developed-channel case of benchmarks/turbulence_channel.py."""
+    import sys
+
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
+    from turbulence_channel import channel
+
+    return channel
+
+
 def orders(errs):
     return [math.log2(a / b) for a, b in zip(errs, errs[1:])]
 
@@ -138,12 +148,7 @@ def test_realizable_c_mu_is_0_09_like_in_equilibrium_shear():
 def test_channel_skin_friction_matches_dean(comm, re_b, ny):
     """Developed half channel with wall functions (benchmarks/turbulence_channel.py): Cf within
     5 % of Dean's 0.073 Re_b^-0.25 (measured -2.1 % and -0.9 %, y+ 97 and 158)."""
-    import os
-    import sys
-
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
-    from turbulence_channel import channel
-
+    channel = _channel()
     r = channel(comm, re_b, "k-epsilon", ny)
     assert abs(r["error"]) < 0.05 and r["floored"] == 0
     assert 30 < r["y_plus"] < 300  # the log layer, where the wall function holds
@@ -175,3 +180,29 @@ def test_eddy_viscosity_is_capped_where_epsilon_collapses(comm):
     ke.step(1e-3)
     assert np.all(ke.eps.x.array >= 0.09 * ke.k.x.array**2 / (1e5 * 1e-3) * (1 - 1e-12))
     assert ke.floored > 0
+
+
+@pytest.mark.mpi
+def test_parallel_channel_reproduces_the_serial_one(comm):
+    """The turbulent channel on all ranks gives the serial (rank 0 alone) Cf and y+ to 1e-8:
+    the segregated k-ε steps use direct solves, so only summation order differs."""
+    channel = _channel()
+    par = channel(comm, 3e4, "realizable-k-epsilon", 6, steps=60)
+    ser = None
+    if comm.rank == 0:
+        ser = channel(dx.MPI.COMM_SELF, 3e4, "realizable-k-epsilon", 6, steps=60)
+    ser = comm.bcast(ser, root=0)
+    for key in ("Cf", "y_plus"):
+        assert par[key] == pytest.approx(ser[key], rel=1e-8), key
+
+
+@pytest.mark.parametrize("model", ["k-epsilon", "realizable-k-epsilon"])
+def test_low_reynolds_case_of_the_study_runs(comm, model):
+    """The seed's most viscous oil (μ = 0.15 Pa s: Re ≈ 2.6e3 in the inlets) as a channel at
+    Re_b = 2600: no floors, and Cf near Dean's correlation extrapolated below its 1e4 range
+    (measured -2.3 % standard, +0.1 % realizable; 10 % allowed, the correlation's own
+    uncertainty there)."""
+    channel = _channel()
+    r = channel(comm, 2600, model, 4, steps=100)
+    assert r["floored"] == 0 and math.isfinite(r["Cf"])
+    assert abs(r["error"]) < 0.10
