@@ -44,6 +44,7 @@ fem = dx.dolfinx.fem
 PETSc = dx.PETSc
 
 MODELS = ("none", "k-epsilon", "realizable-k-epsilon")
+QUADRATURE_DEGREE = 4
 
 
 @dataclass(frozen=True)
@@ -195,22 +196,28 @@ class KEpsilon:
         kt, ke = ufl.TrialFunction(V), ufl.TrialFunction(V)
         phi = ufl.TestFunction(V)
 
+        # UFL would estimate the degree of μ_t = ρ C_μ k²/ε (and of the realizable C_μ with its
+        # arccos) as a high polynomial and spend most of the time on quadrature points; the
+        # coefficients are P1 and smooth per cell, so degree 4 integrates the P1 x P1 parts
+        # exactly and the rest to the discretisation's accuracy
+        dxq = ufl.dx(metadata={"quadrature_degree": QUADRATURE_DEGREE})
+
         def transport(trial, old, sigma, reaction, source):
             """BE + convection + diffusion + implicit reaction = source, with SUPG."""
             D = mu_c + self.mu_t_expr / sigma
             a = (rho_c * a_ * self.inv_dt * trial * phi
                  + rho_c * a_ * ufl.dot(u, ufl.grad(trial)) * phi
                  + a_ * D * ufl.inner(ufl.grad(trial), ufl.grad(phi))
-                 + a_ * reaction * trial * phi) * ufl.dx
-            L = (rho_c * a_ * self.inv_dt * old * phi + a_ * source * phi) * ufl.dx
+                 + a_ * reaction * trial * phi) * dxq
+            L = (rho_c * a_ * self.inv_dt * old * phi + a_ * source * phi) * dxq
             nu = D / rho_c
             tau = ((2.0 * self.inv_dt) ** 2 + 4.0 * ufl.dot(u, u) / h**2
                    + 9.0 * (4.0 * nu / h**2) ** 2) ** -0.5
             w = tau * ufl.dot(u, ufl.grad(phi))
             # residual of the linear equation, per unit ρα (diffusion drops out in P1 cells)
             a += w * (self.inv_dt * trial + ufl.dot(u, ufl.grad(trial))
-                      + reaction / rho_c * trial) * ufl.dx
-            L += w * (self.inv_dt * old + source / rho_c) * ufl.dx
+                      + reaction / rho_c * trial) * dxq
+            L += w * (self.inv_dt * old + source / rho_c) * dxq
             return a, L
 
         rk = rho_c * en / kn  # Patankar: ρε -> ρ(ε/k)^n k

@@ -206,3 +206,26 @@ def test_low_reynolds_case_of_the_study_runs(comm, model):
     r = channel(comm, 2600, model, 4, steps=100)
     assert r["floored"] == 0 and math.isfinite(r["Cf"])
     assert abs(r["error"]) < 0.10
+
+
+@pytest.mark.slow
+def test_impulsive_start_in_a_coarse_3d_duct_at_re_1e5(comm):
+    """Hard case: a square duct (D = 0.1 m, 10 D long, 3.5k tetrahedra, wall functions on all
+    four walls) started impulsively at Re_D = 1e5 with the realizable model: 500 BDF2 steps
+    without NaN, k and ε above their floors, and the eddy viscosity below its cap."""
+    from meshes.generators import load
+
+    tm = load("channel", comm, length=1.0, height=0.1, width=0.1, level=0)
+    wf = ff.WallFunction(distance=0.1 / 8)
+    specs = {"inlet": ff.VelocityInlet(velocity=1.0, direction=(1.0, 0.0, 0.0)),
+             "outlet": ff.Outlet(), **{w: wf for w in ("bottom", "top", "front", "back")}}
+    params = ff.FluidParams(density=1.0, viscosity=1e-6, element="P1-P1", dt=0.005,
+                            scheme="bdf2", turbulence="realizable-k-epsilon")
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, specs)
+    for _ in range(500):
+        s.step()
+    ke = s.turbulence
+    for f, lo in ((ke.k, ke.c.k_min), (ke.eps, ke.c.eps_min)):
+        assert np.all(np.isfinite(f.x.array)) and f.x.array.min() > lo
+    assert np.all(np.isfinite(s.w.x.array))
+    assert ke.mu_t.x.array.max() < ke.c.viscosity_ratio_max * 1e-6
