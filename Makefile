@@ -28,10 +28,14 @@ test-latest: setup
 bench: setup
 	$(PY) benchmarks/fluid_dfg.py
 	$(PY) benchmarks/dem_peer.py
+	$(PY) benchmarks/turbulence_channel.py
+	$(PY) benchmarks/turbulence_bfs.py
 
 bench-quick: setup
 	$(PY) benchmarks/fluid_dfg.py --quick
 	$(PY) benchmarks/dem_peer.py --quick
+	$(PY) benchmarks/turbulence_channel.py --quick
+	$(PY) benchmarks/turbulence_bfs.py --quick
 
 clean:
 	rm -rf results .venv-latest
