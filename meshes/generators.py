@@ -9,7 +9,7 @@ loading into DOLFINx (in parallel) together with the DEM wall triangles of the s
 from __future__ import annotations
 
 import inspect
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -110,7 +110,6 @@ class Device:
     inlets: list
     params: dict
     path: str = ""
-    extra: dict = field(default_factory=dict)
 
 
 def device(comm, **params) -> Device:
