@@ -8,7 +8,8 @@ The cache directory: numba invalidates a cached function when its own source fil
 when a function it calls from another file does, so an edit of ``pairs.py`` would leave the
 cached step loop of ``solver.py`` running the old contact law.  The kernels are therefore
 cached under a directory named after a hash of all of ``dem``'s sources: any edit starts a
-fresh cache.  The base is ``$NUMBA_CACHE_DIR`` if set, else ``dem/__pycache__``.
+fresh cache.  The base is ``$NUMBA_CACHE_DIR`` if set, else ``dem/__pycache__`` (or
+``~/.cache/vansdem/numba`` where the package is read-only).
 """
 
 import hashlib
@@ -27,6 +28,13 @@ def _cache_dir() -> str:
             with open(os.path.join(here, name), "rb") as f:
                 h.update(name.encode() + b"\0" + f.read())
     base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(here, "__pycache__")
+    try:  # a read-only install: the user's cache instead
+        os.makedirs(base, exist_ok=True)
+        writable = os.access(base, os.W_OK)
+    except OSError:
+        writable = False
+    if not writable:
+        base = os.path.join(os.path.expanduser("~"), ".cache", "vansdem", "numba")
     return os.path.join(base, f"dem-{h.hexdigest()[:12]}")
 
 
