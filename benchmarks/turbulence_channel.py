@@ -69,7 +69,7 @@ def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float
                                     ke.V))
     ut = s.bc.u_tau.x.array[sel]
     ys = np.maximum(ut * delta / nu, 11.06)
-    tau = ut * speed.x.array[sel] / (np.log(wf.E * ys) / wf.kappa)
+    tau = ut * speed.x.array[sel] / wf.u_plus(ut, nu)
     n = comm.allreduce(len(sel), op=dx.MPI.SUM)
     tau_w = comm.allreduce(float(tau.sum()), op=dx.MPI.SUM) / n
     y_plus = comm.allreduce(float(ys.sum()), op=dx.MPI.SUM) / n

@@ -123,6 +123,13 @@ class WallFunction:
     def __post_init__(self):
         require(self.distance > 0, "distance", self.distance, "must be > 0 (m)")
 
+    def u_plus(self, u_tau, nu: float, limit=None, log=None):
+        """u⁺ = ln(E y*)/κ with the scalable y* = max(u_τ δ/ν, 11.06): numpy by default, or
+        UFL with ``limit=ufl.max_value, log=ufl.ln`` (the form of the wall traction)."""
+        limit = limit or np.maximum
+        log = log or np.log
+        return log(self.E * limit(u_tau * self.distance / nu, Y_STAR_MIN)) / self.kappa
+
 
 Y_STAR_MIN = 11.06  # where the viscous and log laws meet: y* = ln(E y*)/κ for E 9.8, κ 0.41
 
@@ -154,17 +161,23 @@ class _Geometry:
         return dx.form((ufl.dot(self.cn, n) + ufl.dot(self.ca, absn) + ufl.dot(self.cx, x)
                         + self.c0) * ds)
 
+    def _value(self, f, cn=None, ca=None, cx=None, c0=0.0):
+        for c, val in ((self.cn, cn), (self.ca, ca), (self.cx, cx)):
+            c.value[:] = 0.0 if val is None else val
+        self.c0.value = c0
+        return self.msh.comm.allreduce(dx.dolfinx.fem.assemble_scalar(f), op=dx.MPI.SUM)
+
+    def area(self, facets) -> float:
+        """Area (length in 2D) of the boundary made of ``facets``."""
+        return self._value(self._compiled(facets), c0=1.0)
+
     def integrals(self, facets):
         """Return area, mean normal, mean |n_i| and centroid of the boundary made of ``facets``."""
         f = self._compiled(facets)
         gdim = self.msh.geometry.dim
-        comm = self.msh.comm
 
-        def value(cn=None, ca=None, cx=None, c0=0.0):
-            for c, val in ((self.cn, cn), (self.ca, ca), (self.cx, cx)):
-                c.value[:] = 0.0 if val is None else val
-            self.c0.value = c0
-            return comm.allreduce(dx.dolfinx.fem.assemble_scalar(f), op=dx.MPI.SUM)
+        def value(**kw):
+            return self._value(f, **kw)
 
         area = value(c0=1.0)
         eye = np.eye(gdim)
@@ -188,6 +201,7 @@ class BoundaryConditions:
         ds = ufl.Measure("ds", domain=msh, subdomain_data=facet_tags)
         n = ufl.FacetNormal(msh)
         geom = _Geometry(msh)
+        self.geometry = geom  # boundary integrals (areas, normals) for the solver's users too
         self._inlets: list[tuple[VelocityInlet, object, np.ndarray | None, object]] = []
         self.t = dx.dolfinx.fem.Constant(msh, dx.ScalarType(0.0))
         self.natural = None
@@ -218,8 +232,7 @@ class BoundaryConditions:
                     self.u_tau = dx.dolfinx.fem.Function(P1, name="u_tau")
                 self.wall_functions.append((name, spec, facets))
                 nu = nu_molecular if nu_molecular is not None else mu / rho
-                ystar = ufl.max_value(self.u_tau * spec.distance / nu, Y_STAR_MIN)
-                uplus = ufl.ln(spec.E * ystar) / spec.kappa
+                uplus = spec.u_plus(self.u_tau, nu, limit=ufl.max_value, log=ufl.ln)
                 term = rho * alpha * (self.u_tau / uplus) * ufl.dot(u, v) * ds(tag)
                 self.natural = term if self.natural is None else self.natural + term
             elif isinstance(spec, Outlet):

@@ -237,26 +237,23 @@ class FluidSolver:
         self._force_form = None
         self._force_tag = None
         if params.turbulence != "none":
-            self.turbulence = self._turbulence_model(u, a, facet_tags, facet_names)
+            self.turbulence = self._turbulence_model(u, a)
         self._setup_snes()
         self.setup_s = time.perf_counter() - t0
 
     # --- set-up helpers -----------------------------------------------------------------------
-    def _turbulence_model(self, u, alpha, facet_tags, facet_names):
+    def _turbulence_model(self, u, alpha):
         """The k-ε model on this solver's velocity, with inlet values from each inlet's
         intensity and length scale and the wall functions of the ``wall-function`` walls."""
         from .turbulence import KEpsilon, constants, inlet_values
 
         msh, p = self.msh, self.params
         c = constants(p.turbulence)
-        ds = ufl.Measure("ds", domain=msh, subdomain_data=facet_tags)
-        one = fem.Constant(msh, dx.ScalarType(1.0))
         dirichlet = []
         for name, spec, facets in self.bc.inlet_facets:
             ell = spec.turbulence_length
             if ell == 0.0:
-                area = self.comm.allreduce(fem.assemble_scalar(
-                    dx.form(one * ds(facet_names[name]))), op=dx.MPI.SUM)
+                area = self.bc.geometry.area(facets)
                 d_h = area if self.gdim == 2 else np.sqrt(4 * area / np.pi)
                 ell = 0.07 * d_h
             k_in, e_in = inlet_values(abs(spec.velocity), spec.turbulence_intensity, ell, c.c_mu)

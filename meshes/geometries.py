@@ -82,6 +82,13 @@ def _by_position(gmsh, dim: int, rules) -> dict:
     return groups
 
 
+def _ends_and_wall(axis: int, length: float):
+    """Rules for a duct along ``axis`` from 0 to ``length``: ``inlet``, ``outlet``, ``wall``."""
+    return [("inlet", lambda lo, hi: _close(hi[axis], 0)),
+            ("outlet", lambda lo, hi: _close(lo[axis], length)),
+            ("wall", lambda lo, hi: True)]
+
+
 def _mesh(gmsh, dim: int, h: float) -> None:
     gmsh.option.setNumber("Mesh.MeshSizeMin", h)
     gmsh.option.setNumber("Mesh.MeshSizeMax", h)
@@ -117,10 +124,7 @@ def pipe(gmsh, length, radius, level):
     occ = gmsh.model.occ
     occ.addCylinder(0, 0, 0, length, 0, 0, radius)
     occ.synchronize()
-    rules = [("inlet", lambda lo, hi: _close(hi[0], 0)),
-             ("outlet", lambda lo, hi: _close(lo[0], length)),
-             ("wall", lambda lo, hi: True)]
-    _tag(gmsh, 3, _by_position(gmsh, 3, rules))
+    _tag(gmsh, 3, _by_position(gmsh, 3, _ends_and_wall(0, length)))
     _mesh(gmsh, 3, radius / 3 * 0.5**level)
 
 
@@ -164,10 +168,7 @@ def bed(gmsh, shape, width, depth, height, level):
         occ.addCylinder(0, 0, 0, 0, 0, height, width / 2)
         size = width
     occ.synchronize()
-    rules = [("inlet", lambda lo, hi: _close(hi[2], 0)),
-             ("outlet", lambda lo, hi: _close(lo[2], height)),
-             ("wall", lambda lo, hi: True)]
-    _tag(gmsh, 3, _by_position(gmsh, 3, rules))
+    _tag(gmsh, 3, _by_position(gmsh, 3, _ends_and_wall(2, height)))
     _mesh(gmsh, 3, size / 6 * 0.5**level)
 
 
