@@ -95,11 +95,14 @@ class DEMSolver:
         rayleigh_fraction: largest allowed dt as a fraction of the Rayleigh time.
         outlets: planes (point, normal) behind which (against the normal) particles are removed.
         threads: worker threads (default numba's, i.e. the number of cores).
+        pair_contacts: False leaves particle-particle contacts out (one- and two-way coupling):
+            no neighbour pairs are listed or evaluated; walls still act.
     """
 
     def __init__(self, particles: ParticleSet, materials: MaterialTable, walls: Walls | None = None,
                  gravity=(0.0, 0.0, 0.0), rolling: str = "none", skin: float | None = None,
-                 rayleigh_fraction: float = 0.2, outlets=(), threads: int | None = None):
+                 rayleigh_fraction: float = 0.2, outlets=(), threads: int | None = None,
+                 pair_contacts: bool = True):
         if rolling not in ROLLING:
             raise DEMError(f"rolling = {rolling!r}: one of {sorted(ROLLING)}")
         if not 0 < rayleigh_fraction <= 1:
@@ -115,6 +118,7 @@ class DEMSolver:
         self.rayleigh_fraction = rayleigh_fraction
         self.skin = skin
         self.threads = threads or numba.get_num_threads()
+        self.pair_contacts = bool(pair_contacts)
         self.outlets = np.zeros((len(outlets), 6))
         for k, (p, nrm) in enumerate(outlets):
             nrm = np.asarray(nrm, float)
@@ -186,7 +190,9 @@ class DEMSolver:
                 f"to rayleigh_fraction = {self.rayleigh_fraction} (dt <= "
                 f"{self.rayleigh_fraction * tr:.4g} s), or pass force=True")
 
-    def _rebuild(self) -> None:
+    def _rebuild(self) -> np.ndarray:
+        """New neighbour list; rows are re-sorted by cell: returns the permutation (new row k
+        holds old row order[k])."""
         ps = self.particles
         n_old = self._n_list
         if n_old:
@@ -214,7 +220,11 @@ class DEMSolver:
         for a in (self.wfeat, self.whist, self.winfo, self.F, self.T):
             a[: len(order)] = a[order]
         m = ps.n
-        self.start, self.nbr = grid.half_list(ps.x, ps.radius, m, cell[order], cstart, dims, skin)
+        if self.pair_contacts:
+            self.start, self.nbr = grid.half_list(ps.x, ps.radius, m, cell[order], cstart, dims,
+                                                  skin)
+        else:
+            self.start, self.nbr = np.zeros(m + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
         self.hist = np.zeros((len(self.nbr), self._hist_width))
         grid.restore_history(self.start, self.nbr, ps.gid, m, keys, flip, vals, self.hist)
         if len(self.geom[5]):
@@ -230,6 +240,7 @@ class DEMSolver:
         self._n_list = m
         self.rebuilds += 1
         self._reserve_records()
+        return order
 
     def _reserve_records(self) -> None:
         """Room for one step's worth of closing contacts (the segment checks it every step)."""
@@ -247,9 +258,6 @@ class DEMSolver:
             return
         self.check_dt(dt, force)
         ps = self.particles
-        self._ensure_list()
-        if not self._forces_current:  # forces at the current positions for the first half kick
-            self._compute_forces(dt)
         has_ext = external is not None
         n = ps.n
         if has_ext:
@@ -258,8 +266,13 @@ class DEMSolver:
             for a, name in zip(ext, ("force", "torque", "beta", "u")):
                 if len(a) != n:
                     raise DEMError(f"external.{name}: {len(a)} rows for {n} particles")
-        else:
+        order = self._ensure_list()
+        if has_ext and order is not None:  # rows were re-sorted: the fluid forces follow
+            ext = tuple(a[order] for a in ext)
+        elif not has_ext:
             ext = (self.F[:0], self.T[:0], np.zeros(0), self.F[:0])
+        if not self._forces_current:  # forces at the current positions for the first half kick
+            self._compute_forces(dt)
         half_skin2 = (0.5 * self._skin) ** 2
         done, resume = 0, False
         while done < n_steps:
@@ -275,22 +288,24 @@ class DEMSolver:
             self.contact_overflows += over
             resume = False
             if status == REBUILD:
-                if has_ext and np.count_nonzero(ps.alive[: ps.n]) != ps.n:
-                    raise DEMError("a particle left through an outlet while external forces were "
-                                   "applied; advance the coupled system one fluid step at a time")
-                self._rebuild()
+                order = self._rebuild()
+                if has_ext:  # the fluid forces follow their particles to the new rows
+                    ext = tuple(a[order] for a in ext)
                 resume = True
             elif status == GROW_RECORDS:
                 self._reserve_records()
         self.step_count += n_steps
         self._forces_current = True
 
-    def _ensure_list(self) -> None:
-        """Rebuild the neighbour list if particles were added since it was built."""
+    def _ensure_list(self) -> np.ndarray | None:
+        """Rebuild the neighbour list if particles were added since it was built; returns the
+        row permutation of the rebuild (None if there was none)."""
         if self._n_list != self.particles.n or self.hist.shape[0] != len(self.nbr):
             self._check_materials()
-            self._rebuild()
+            order = self._rebuild()
             self._forces_current = False
+            return order
+        return None
 
     def _compute_forces(self, dt: float) -> None:
         """Forces at the current state without moving anything (one zero-length force pass)."""

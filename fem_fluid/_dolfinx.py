@@ -33,7 +33,7 @@ __all__ = [
     "cpp_mesh", "geometry_degree", "element", "mixed_element", "functionspace", "element_degree",
     "form", "interpolation_points", "expression", "petsc_vec", "create_vector", "create_matrix",
     "assemble_matrix", "assemble_vector", "apply_lifting", "set_bc", "scatter_reverse_add",
-    "bb_tree", "compute_collisions_points", "model_to_mesh", "field_writer",
+    "bb_tree", "compute_collisions_points", "cell_dofs", "model_to_mesh", "field_writer",
 ]
 
 VERSION: tuple[int, int] = tuple(int(v) for v in dolfinx.__version__.split(".")[:2])
@@ -185,6 +185,16 @@ def compute_collisions_points(tree, points: np.ndarray):
     if hasattr(dolfinx.geometry, "compute_collisions_points"):
         return dolfinx.geometry.compute_collisions_points(tree, points)
     return dolfinx.geometry.compute_collisions(tree, points)
+
+
+def cell_dofs(V) -> np.ndarray:
+    """Dofs of every local cell (owned, then ghosts) as an array (num_cells, dofs per cell);
+    an AdjacencyList up to 0.6, an array since."""
+    dm = V.dofmap.list
+    if hasattr(dm, "array"):
+        a = dm.array
+        return np.asarray(a).reshape(-1, len(dm.links(0)) if dm.num_nodes else 1)
+    return np.asarray(dm)
 
 
 # --- gmsh and output ------------------------------------------------------------------------------------

@@ -452,6 +452,12 @@ class FluidSolver:
         return its
 
     # --- state ------------------------------------------------------------------------------------
+    def reset_alpha_history(self) -> None:
+        """Take the current α as its own past (∂α/∂t = 0 at the first step): call after setting
+        the initial void fraction."""
+        for h in self._alpha_hist or ():
+            h.x.array[:] = self.alpha.x.array
+
     def set_initial(self, u=None, p=None) -> None:
         """Initial velocity/pressure: a callable f(x) -> (gdim, N) array, a UFL expression, or a
         Function on the same mesh.  Also becomes the time history (w_n = w_nm1 = w)."""

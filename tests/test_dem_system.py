@@ -91,3 +91,22 @@ def test_particles_are_written_as_vtk(tmp_path):
     write_vtk(str(tmp_path / "p.vtk"), s.particles)
     text = (tmp_path / "p.vtk").read_text()
     assert "POINTS 300 double" in text and "SCALARS radius" in text and "VECTORS velocity" in text
+
+
+def test_external_forces_follow_their_particles_through_rebuilds():
+    """A tiny skin forces neighbour-list rebuilds (which re-sort the rows) inside one advance:
+    each particle keeps its own held force, v = F t / m exactly."""
+    rng = np.random.default_rng(5)
+    ps = ParticleSet()
+    ps.add(rng.uniform(0, 1e-2, (40, 3)), radius=1e-4, density=2500)
+    s = DEMSolver(ps, MT, skin=1e-7, pair_contacts=False)
+    gid0 = ps.view("gid").copy()
+    a = rng.normal(0, 1.0, (40, 3))
+    m = ps.view("mass")
+    s.advance(200, 1e-5, External(m[:, None] * a, np.zeros((40, 3)), np.zeros(40),
+                                  np.zeros((40, 3))), force=True)
+    assert s.rebuilds > 2
+    order = np.argsort(ps.view("gid"))
+    assert np.array_equal(ps.view("gid")[order], np.sort(gid0))
+    assert np.allclose(ps.view("v")[order], a[np.argsort(gid0)] * 200 * 1e-5, rtol=1e-12,
+                       atol=1e-15)

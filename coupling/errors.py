@@ -1,0 +1,3 @@
+class CouplingError(Exception):
+    """A coupled run that cannot go on; the message names the scene key or argument, the value
+    and what is allowed."""

@@ -1,0 +1,58 @@
+"""Fluid fields at particle centres: u, ∇p, ∇×u and α_f, one evaluation pass per fluid step.
+
+∇p and ∇×u are interpolated into cell-wise constants (exact for P1 pressure; the cell-centre value
+for P2 velocity) once per fluid step, so a particle reads them by its cell; u is evaluated at the
+centre with the element's own basis (``Function.eval``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import ufl
+
+from fem_fluid import _dolfinx as dx
+
+fem = dx.dolfinx.fem
+
+
+class FluidFields:
+    def __init__(self, solver, grad_p: bool, curl_u: bool):
+        msh = solver.msh
+        self.solver = solver
+        self.u = fem.Function(solver.V)
+        self.p = fem.Function(solver.Q)
+        D0 = dx.functionspace(msh, dx.element("DG", msh, 0, shape=(3,)))
+        self._cell_dofs = dx.cell_dofs(D0)[:, 0]
+        self._exprs = []
+        self.grad_p = self.curl_u = None
+        if grad_p:
+            self.grad_p = fem.Function(D0)
+            self._exprs.append((self.grad_p, dx.expression(ufl.grad(self.p), D0)))
+        if curl_u:
+            self.curl_u = fem.Function(D0)
+            self._exprs.append((self.curl_u, dx.expression(ufl.curl(self.u), D0)))
+
+    def update(self) -> None:
+        s = self.solver
+        self.u.x.array[:] = s.w.x.array[s.V_to_W]
+        self.p.x.array[:] = s.w.x.array[s.Q_to_W]
+        for f, e in self._exprs:
+            f.interpolate(e)
+
+    def _cellwise(self, f, cells):
+        a = f.x.array.reshape(-1, 3)
+        return a[self._cell_dofs[cells]]
+
+    def at(self, x: np.ndarray, cells: np.ndarray):
+        """(u, grad_p, curl_u) at points ``x`` in owned ``cells`` (all >= 0); the fields that
+        are not needed come back as zeros."""
+        n = len(x)
+        u = np.zeros((n, 3))
+        gp = np.zeros((n, 3))
+        cu = np.zeros((n, 3))
+        if n:
+            u[:] = np.asarray(self.u.eval(np.ascontiguousarray(x), cells.astype(np.int32))).reshape(n, 3)
+            if self.grad_p is not None:
+                gp[:] = self._cellwise(self.grad_p, cells)
+            if self.curl_u is not None:
+                cu[:] = self._cellwise(self.curl_u, cells)
+        return u, gp, cu

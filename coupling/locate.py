@@ -1,0 +1,125 @@
+"""Particle (or sample point) -> owned fluid cell.
+
+A point is first tested against the cell it was in (barycentric coordinates of the straight
+simplex through the cell's vertices, in numba); only the points that left it go through DOLFINx's
+bounding-box tree, whose candidates get the same barycentric test (DOLFINx 0.5's
+``compute_colliding_cells`` misses points within ~1e-6 of a face).  Cells are taken as straight
+simplices: on a curved (second-order) mesh a point within the curvature of a boundary face may be
+reported outside.  Each rank searches its *owned* cells only, so a point
+has at most one owner (a point on a face between ranks: both find it; the lower rank keeps it,
+see :meth:`Locator.claim`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from fem_fluid import _dolfinx as dx
+
+from .errors import CouplingError
+
+TOL = 1e-10  # barycentric tolerance (relative to the cell), for points on faces
+
+
+@njit(cache=True, parallel=True)
+def _inside(x, cells, X0, Jinv, tol, out):
+    for i in prange(x.shape[0]):
+        c = cells[i]
+        out[i] = False
+        if c < 0:
+            continue
+        s = 0.0
+        ok = True
+        for a in range(3):
+            lam = 0.0
+            for b in range(3):
+                lam += Jinv[c, a, b] * (x[i, b] - X0[c, b])
+            s += lam
+            if lam < -tol:
+                ok = False
+        out[i] = ok and s <= 1.0 + tol
+
+
+@njit(cache=True)
+def _best(x, offsets, cand, X0, Jinv, tol, out):
+    """Among each point's candidate cells, the one it lies deepest in (largest smallest
+    barycentric coordinate), if that is >= -tol."""
+    for i in range(x.shape[0]):
+        best, arg = -np.inf, -1
+        for k in range(offsets[i], offsets[i + 1]):
+            c = cand[k]
+            s = 0.0
+            low = np.inf
+            for a in range(3):
+                lam = 0.0
+                for b in range(3):
+                    lam += Jinv[c, a, b] * (x[i, b] - X0[c, b])
+                s += lam
+                low = min(low, lam)
+            low = min(low, 1.0 - s)
+            if low > best:
+                best, arg = low, c
+        out[i] = arg if best >= -tol else -1
+
+
+class Locator:
+    def __init__(self, msh):
+        tdim = msh.topology.dim
+        if tdim != 3 or msh.geometry.dim != 3:
+            raise CouplingError(f"mesh: CFD-DEM coupling needs a 3D mesh, got a {tdim}D one")
+        self.msh = msh
+        self.n_owned = msh.topology.index_map(tdim).size_local
+        own = np.arange(self.n_owned, dtype=np.int32)
+        self.tree = dx.bb_tree(msh, tdim, entities=own)
+        V1 = dx.functionspace(msh, dx.element("Lagrange", msh, 1))
+        X = V1.tabulate_dof_coordinates()
+        dofs = dx.cell_dofs(V1)[: self.n_owned]
+        if dofs.shape[1] != 4:
+            raise CouplingError("mesh: CFD-DEM coupling needs tetrahedra")
+        self.X0 = np.ascontiguousarray(X[dofs[:, 0]])
+        V = X[dofs].reshape(-1, 3)  # box of the owned cells (empty box on a rank without any)
+        self.box = ((V.min(axis=0), V.max(axis=0)) if len(V)
+                    else (np.full(3, np.inf), np.full(3, -np.inf)))
+        E = X[dofs[:, 1:]] - self.X0[:, None, :]  # rows: edges from vertex 0
+        self.Jinv = np.ascontiguousarray(np.linalg.inv(np.transpose(E, (0, 2, 1))))
+        self.searches = 0
+
+    def inside(self, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """Whether x[i] lies in (straight) owned cell cells[i] (False where cells[i] < 0)."""
+        out = np.zeros(len(x), dtype=np.bool_)
+        if len(x):
+            _inside(np.ascontiguousarray(x, float), np.ascontiguousarray(cells, np.int64),
+                    self.X0, self.Jinv, TOL, out)
+        return out
+
+    def search(self, x: np.ndarray) -> np.ndarray:
+        """Owned cell of each point by tree search (-1: not in this rank's cells)."""
+        found = np.full(len(x), -1, dtype=np.int64)
+        if len(x) == 0:
+            return found
+        pts = np.ascontiguousarray(x, dtype=np.float64)
+        cand = dx.compute_collisions_points(self.tree, pts)  # bounding boxes only
+        _best(pts, np.asarray(cand.offsets, dtype=np.int64), np.asarray(cand.array, dtype=np.int64),
+              self.X0, self.Jinv, TOL, found)
+        self.searches += len(x)
+        return found
+
+    def update(self, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """Cells of x: kept where the point is still inside, searched for elsewhere."""
+        keep = self.inside(x, cells)
+        out = np.where(keep, cells, -1)
+        redo = np.flatnonzero(~keep)
+        out[redo] = self.search(x[redo])
+        return out
+
+    def claim(self, cells: np.ndarray) -> np.ndarray:
+        """Resolve points found on several ranks: the lowest rank keeps them; returns the cells
+        with -1 where another rank owns the point (collective)."""
+        comm = self.msh.comm
+        if comm.size == 1:
+            return cells
+        have = np.where(cells >= 0, comm.rank, comm.size).astype(np.int64)
+        owner = np.empty_like(have)
+        comm.Allreduce(have, owner, op=dx.MPI.MIN)
+        return np.where(owner == comm.rank, cells, -1)

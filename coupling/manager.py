@@ -1,0 +1,332 @@
+"""CouplingManager: one fluid step of the CFD-DEM loop (``shared/DESIGN.md``, "The coupled loop").
+
+    fields at the particles -> forces (β, held F, T) -> N DEM sub-steps (drag implicit)
+    -> locate -> void fraction and source (two-/four-way) -> fluid step (and k-ε)
+
+Modes: ``one-way`` (the fluid moves the particles, not back; no particle-particle contacts),
+``two-way`` (+ void fraction and momentum source), ``four-way`` (+ particle-particle contacts).
+
+MPI, first version: the DEM is *replicated* (every rank advances all particles, bitwise the same),
+while everything on the fluid side is distributed: each rank locates particles in its own cells,
+evaluates the fields there and builds α_f and S for its cells; the per-particle fields are then
+summed over ranks (an all-reduce of n x 10 numbers per fluid step).  This scales with the number
+of particles, not with the partition; the partitioned DEM of DESIGN.md ("Scale") replaces it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+import fem_fluid
+from dem.solver import External
+from fem_fluid import _dolfinx as dx
+
+from . import forces as F_
+from .errors import CouplingError
+from .fields import FluidFields
+from .forces.kernel import evaluate
+from .locate import Locator
+from .voidfraction import METHODS, VoidFraction
+
+MODES = ("one-way", "two-way", "four-way")
+
+
+def _req(ok, key, value, allowed):
+    if not ok:
+        raise CouplingError(f"{key} = {value!r}: {allowed}")
+
+
+@dataclass(frozen=True)
+class CouplingConfig:
+    """``[coupling]`` of a scene.  ``sub_steps``: DEM steps per fluid step (0: as few as the DEM
+    time-step limit allows).  ``frozen_particles``: particles held in place (fixed beds); they
+    still feel, and in two-way pass on, the fluid forces.  ``relaxation_limit``: the largest
+    dt_f β_cell/(ρ α_f) allowed for the explicit momentum source (above about 2 the exchange
+    oscillates); ``alpha_min``: lower bound of α_f."""
+
+    mode: str = "two-way"
+    forces: tuple = ("drag:di-felice", "pressure-gradient")
+    void_fraction: str = "centred"
+    alpha_min: float = 0.3
+    points_per_axis: int = 5
+    smoothing_length: float = 0.0
+    sub_steps: int = 0
+    frozen_particles: bool = False
+    relaxation_limit: float = 1.0
+
+    def __post_init__(self):
+        _req(self.mode in MODES, "mode", self.mode, f"one of {list(MODES)}")
+        _req(self.void_fraction in METHODS, "void_fraction", self.void_fraction,
+             f"one of {list(METHODS)}")
+        _req(0 < self.alpha_min < 1, "alpha_min", self.alpha_min, "must be in (0, 1)")
+        _req(self.sub_steps >= 0, "sub_steps", self.sub_steps, "must be >= 0 (0: automatic)")
+        _req(self.relaxation_limit > 0, "relaxation_limit", self.relaxation_limit, "must be > 0")
+        known = F_.names()
+        drags = [f for f in self.forces if f.startswith("drag:")]
+        for f in self.forces:
+            _req(f in known, "forces", f, f"each one of {known}")
+        _req(len(drags) <= 1, "forces", list(self.forces), "at most one drag law")
+        _req(len(set(self.forces)) == len(self.forces), "forces", list(self.forces),
+             "each force once")
+
+    def flags(self, model: str) -> np.ndarray:
+        fl = np.zeros(F_.N_FLAGS, dtype=np.int64)
+        for f in self.forces:
+            if f.startswith("drag:"):
+                fl[F_.DRAG] = F_.DRAG_LAWS[f[5:]]
+            else:
+                fl[F_.FORCES[f]] = 1
+        fl[F_.MODEL_B] = model == "B"
+        return fl
+
+
+@dataclass
+class StepTimes:
+    locate: float = 0.0
+    fields: float = 0.0
+    forces: float = 0.0
+    dem: float = 0.0
+    void_fraction: float = 0.0
+    source: float = 0.0
+    fluid: float = 0.0
+
+    def as_dict(self) -> dict:
+        return dict(vars(self))
+
+
+class CouplingManager:
+    """Builds the fluid solver with the coupling fields and advances fluid and DEM together.
+
+    Args:
+        msh, facet_tags, facet_names, params, boundaries: as for :class:`fem_fluid.FluidSolver`.
+        dem: a :class:`dem.DEMSolver` (built with ``pair_contacts`` matching the mode, see
+            :func:`dem_pair_contacts`).
+        config: the coupling section.
+    """
+
+    def __init__(self, msh, facet_tags, facet_names, params, boundaries, dem, config: CouplingConfig):
+        self.config = config
+        self.comm = msh.comm
+        self.dem = dem
+        if dem.pair_contacts != (config.mode == "four-way"):
+            raise CouplingError(f"coupling.mode = {config.mode!r}: the DEM solver was built with "
+                                f"pair_contacts = {dem.pair_contacts}; particle-particle contacts "
+                                "belong to four-way coupling only")
+        grav = tuple(params.gravity) if params.gravity else (0.0, 0.0, 0.0)
+        if "buoyancy" in config.forces and "pressure-gradient" in config.forces and any(grav):
+            raise CouplingError("coupling.forces: 'buoyancy' with 'pressure-gradient' and gravity "
+                                "in the fluid counts buoyancy twice (∇p holds the hydrostatic "
+                                "part); drop 'buoyancy'")
+        if any(grav) and not np.allclose(np.asarray(grav, float), dem.gravity):
+            raise CouplingError(f"fluid.gravity = {list(grav)}: differs from the particles' "
+                                f"gravity {dem.gravity.tolist()}")
+        self.loc = Locator(msh)
+        self.two_way = config.mode != "one-way"
+        if self.two_way and params.steady:
+            raise CouplingError(f"fluid.steady = true: {config.mode} coupling needs a transient "
+                                "fluid (the momentum source is explicit); a steady fluid goes "
+                                "with mode = 'one-way' (solved once, then frozen)")
+        self.vf = VoidFraction(msh, self.loc, config.void_fraction, config.alpha_min,
+                               config.points_per_axis, config.smoothing_length)
+        t0 = time.perf_counter()
+        self.fluid = fem_fluid.FluidSolver(
+            msh, facet_tags, facet_names, params, boundaries,
+            alpha=self.vf.alpha if self.two_way else None,
+            source=self.vf.source if self.two_way else None)
+        self.setup_s = time.perf_counter() - t0
+        self.flags = config.flags(params.model)
+        self.rho, self.mu = params.density, params.viscosity
+        self.gravity = dem.gravity.copy()
+        self.fields = FluidFields(self.fluid, bool(self.flags[F_.GRADP]),
+                                  bool(self.flags[F_.SAFFMAN] or self.flags[F_.MAGNUS]
+                                       or self.flags[F_.TORQUE]))
+        self._cell_by_gid = np.full(0, -1, dtype=np.int64)
+        self.times = StepTimes()
+        self.steps = 0
+        self.outside = 0  # particle-steps with the centre outside the mesh
+        self.last_force_sum = np.zeros(3)
+        self.last_source_integral = np.zeros(3)
+        self.last_relaxation = 0.0
+        self._located = False
+
+    # --- particles -> cells -----------------------------------------------------------------------
+    def _locate(self) -> np.ndarray:
+        """Owned cell of every particle row (-1: another rank's, or outside the mesh)."""
+        ps = self.dem.particles
+        n = ps.n
+        gid = ps.gid[:n]
+        if len(self._cell_by_gid) < ps.next_gid:
+            grown = np.full(max(ps.next_gid, 2 * len(self._cell_by_gid)), -1, dtype=np.int64)
+            grown[: len(self._cell_by_gid)] = self._cell_by_gid
+            self._cell_by_gid = grown
+        cells = self.loc.update(ps.x[:n], self._cell_by_gid[gid])
+        cells[~ps.alive[:n]] = -1
+        cells = self.loc.claim(cells)
+        self._cell_by_gid[gid] = cells
+        return cells
+
+    def _allsum(self, a: np.ndarray) -> np.ndarray:
+        if self.comm.size == 1:
+            return a
+        out = np.empty_like(a)
+        self.comm.Allreduce(a, out, op=dx.MPI.SUM)
+        return out
+
+    def _sample(self, cells):
+        """u, ∇p, ∇×u, α_f at the particle centres, on every rank; ``inside`` marks particles
+        whose centre some rank found in the mesh."""
+        ps = self.dem.particles
+        n = ps.n
+        mine = np.flatnonzero(cells >= 0)
+        buf = np.zeros((n, 11))
+        u, gp, cu = self.fields.at(ps.x[mine], cells[mine])
+        buf[mine, 0:3], buf[mine, 3:6], buf[mine, 6:9] = u, gp, cu
+        if self.two_way:
+            a = self.vf.alpha
+            if self.config.void_fraction == "smoothed":
+                buf[mine, 9] = np.asarray(a.eval(ps.x[mine], cells[mine].astype(np.int32))).ravel()
+            else:
+                buf[mine, 9] = a.x.array[self.vf._dof[cells[mine]]]
+        else:
+            buf[mine, 9] = 1.0
+        buf[mine, 10] = 1.0
+        buf = self._allsum(buf)
+        inside = buf[:, 10] > 0.5
+        buf[~inside, 9] = 1.0  # no fluid there: its forces are zeroed after evaluation
+        return buf[:, 0:3], buf[:, 3:6], buf[:, 6:9], buf[:, 9], inside
+
+    # --- the coupled step -------------------------------------------------------------------------
+    def initialise(self) -> None:
+        """Locate the particles and, in two-way coupling, set α_f before the first fluid step;
+        a steady fluid (one-way only) is solved here, once, and then held."""
+        t0 = time.perf_counter()
+        if self.fluid.params.steady:
+            self.fluid.solve_steady()
+            self.times.fluid += time.perf_counter() - t0
+            t0 = time.perf_counter()
+        cells = self._locate()
+        self.times.locate += time.perf_counter() - t0
+        if self.two_way:
+            t0 = time.perf_counter()
+            ps = self.dem.particles
+            self.vf.distribute(ps.x[: ps.n], ps.radius[: ps.n], cells)
+            self.vf.update_alpha(ps.radius[: ps.n])
+            self.fluid.reset_alpha_history()
+            self.times.void_fraction += time.perf_counter() - t0
+        self._located = True
+
+    def sub_steps(self, dt_f: float) -> tuple[int, float]:
+        """(N, dt_p) for a fluid step dt_f."""
+        N = self.config.sub_steps
+        if N == 0:
+            limit = self.dem.rayleigh_fraction * self.dem.rayleigh_time()
+            N = max(1, math.ceil(dt_f / limit * (1 + 1e-12))) if math.isfinite(limit) else 1
+        return N, dt_f / N
+
+    def step(self, dt_f: float) -> int:
+        """One fluid step dt_f (N DEM sub-steps); returns the fluid's Newton iterations."""
+        if not self._located:
+            self.initialise()
+        ps = self.dem.particles
+        T = self.times
+        t0 = time.perf_counter()
+        cells = self._cell_by_gid[ps.gid[: ps.n]]
+        self.fields.update()
+        u, gp, cu, eps, inside = self._sample(cells)
+        t1 = time.perf_counter()
+        T.fields += t1 - t0
+        n = ps.n
+        beta = np.zeros(n)
+        Fh = np.zeros((n, 3))
+        Th = np.zeros((n, 3))
+        to_fluid = np.zeros((n, 3))
+        if n:
+            evaluate(self.flags, n, ps.radius, ps.v, ps.omega, u, gp, cu, eps, self.rho, self.mu,
+                     self.gravity, beta, Fh, Th, to_fluid)
+            out = ~inside
+            beta[out] = 0.0
+            Fh[out] = Th[out] = to_fluid[out] = 0.0
+            self.outside += int(np.count_nonzero(out & ps.alive[:n]))
+        t2 = time.perf_counter()
+        T.forces += t2 - t1
+
+        N, dt_p = self.sub_steps(dt_f)
+        gid_before = ps.gid[:n].copy()
+        if self.config.frozen_particles:
+            self.dem.t += dt_f
+        else:
+            self.dem.advance(N, dt_p, External(Fh, Th, beta, u))
+        t3 = time.perf_counter()
+        T.dem += t3 - t2
+
+        # rows may have been re-sorted (and outlet particles dropped): follow the gids
+        ps = self.dem.particles
+        m = ps.n
+        if m != n or not np.array_equal(ps.gid[:m], gid_before):
+            pos = np.full(int(gid_before.max()) + 1 if n else 1, -1, dtype=np.int64)
+            pos[gid_before] = np.arange(n)
+            old = pos[ps.gid[:m]]
+            beta, u, Fh, to_fluid = beta[old], u[old], Fh[old], to_fluid[old]
+        cells = self._locate()
+        t4 = time.perf_counter()
+        T.locate += t4 - t3
+
+        if self.two_way:
+            if not self.config.frozen_particles:  # frozen: α_f as set by initialise()
+                self.vf.distribute(ps.x[:m], ps.radius[:m], cells)
+                self.vf.update_alpha(ps.radius[:m])
+            t5 = time.perf_counter()
+            T.void_fraction += t5 - t4
+            f_p = to_fluid + beta[:, None] * (u - ps.v[:m])  # force of the fluid on each particle
+            self.vf.update_source(f_p)
+            self.last_force_sum = f_p[ps.alive[:m]].sum(axis=0)
+            self.last_source_integral = self.vf.source_integral()
+            self._check_relaxation(beta, dt_f)
+            T.source += time.perf_counter() - t5
+        t6 = time.perf_counter()
+        its = 0 if self.fluid.params.steady else self.fluid.step(dt_f)
+        T.fluid += time.perf_counter() - t6
+        self.steps += 1
+        return its
+
+    def _check_relaxation(self, beta, dt_f) -> None:
+        """The momentum source is explicit: refuse a fluid step much longer than the fluid's
+        relaxation time ρ α_f V_c / Σβ in the most loaded cell."""
+        vf = self.vf
+        if len(vf.rows) == 0:
+            worst = 0.0
+        else:
+            b = np.bincount(vf.cells, weights=vf.weights * beta[vf.rows], minlength=self.loc.n_owned)
+            a = vf.alpha.x.array[vf._dof] if self.config.void_fraction != "smoothed" else \
+                np.maximum(1.0 - vf.alpha_p.x.array[vf._dof], vf.alpha_min)
+            worst = float(np.max(dt_f * b / (self.rho * a * vf.volume)))
+        worst = self.comm.allreduce(worst, op=dx.MPI.MAX)
+        self.last_relaxation = worst
+        if worst > self.config.relaxation_limit:
+            raise CouplingError(
+                f"fluid.dt = {dt_f:.4g} s: the particle drag relaxes the fluid in "
+                f"{dt_f / worst:.3g} s in the most loaded cell (dt_f β/(ρ α V) = {worst:.3g} > "
+                f"coupling.relaxation_limit = {self.config.relaxation_limit}); the explicit "
+                "momentum source would oscillate: use a smaller fluid.dt")
+
+    # --- diagnostics --------------------------------------------------------------------------------
+    def momentum_balance(self) -> float:
+        """|∫S dx + Σ F| / |Σ F| of the last step (0 when there is no force)."""
+        s = np.linalg.norm(self.last_force_sum)
+        if s == 0:
+            return 0.0
+        return float(np.linalg.norm(self.last_source_integral + self.last_force_sum) / s)
+
+    def summary(self) -> dict:
+        return {"coupling_mode": self.config.mode, "coupling_steps": self.steps,
+                "particles": int(self.dem.particles.n_alive), "particles_removed": self.dem.removed,
+                "particle_steps_outside_mesh": self.outside,
+                "alpha_min_bound_hits": self.vf.bound_hits,
+                "momentum_balance_rel_error": self.momentum_balance(),
+                "relaxation_number": self.last_relaxation,
+                "relocated_by_tree_search": self.loc.searches,
+                "wall_coupled_s": self.times.as_dict()}

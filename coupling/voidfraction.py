@@ -1,0 +1,186 @@
+"""Particle volume -> void fraction α_f, and particle forces -> momentum source S, both through
+one *distribution*: triplets (particle, owned cell, weight) whose weights sum to one per particle.
+Using the same weights for volume and force makes ∫S dx = -Σ F to round-off, on any number of
+ranks.
+
+Methods (``coupling.void_fraction``):
+* ``centred``: the whole particle in the cell of its centre (PCM); needs cells of >= 3-4
+  particle diameters (Peng et al. 2014, Powder Technol. 257:111).
+* ``sample-points``: as in the reference study (Ji et al. 2017), a k x k x k lattice in each
+  particle's bounding box; the points inside the sphere share its volume and carry it to the
+  cells they lie in, so particles straddling cells and rank boundaries are split correctly.
+* ``smoothed``: the centred α_p, then an L2 projection with diffusion to P1,
+  ∫ (φ ψ + L² ∇φ·∇ψ) = ∫ α_p ψ, which conserves ∫α_p (natural boundary conditions) and spreads a
+  particle over about L (Lethe's and CFDEM's smoothing; L ≈ 2 d_p).
+α_f is bounded below by ``alpha_min``; each cell-step where the bound binds is counted.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import ufl
+
+from fem_fluid import _dolfinx as dx
+
+from .errors import CouplingError
+
+fem = dx.dolfinx.fem
+PETSc = dx.PETSc
+METHODS = ("centred", "sample-points", "smoothed")
+
+
+def lattice(k: int) -> np.ndarray:
+    """Offsets (in radii) of the k³ lattice points of the bounding box [-1, 1]³ inside the unit
+    sphere."""
+    c = (np.arange(k) + 0.5) / k * 2.0 - 1.0
+    P = np.stack(np.meshgrid(c, c, c, indexing="ij"), -1).reshape(-1, 3)
+    return P[np.einsum("ij,ij->i", P, P) <= 1.0]
+
+
+class VoidFraction:
+    def __init__(self, msh, locator, method: str = "centred", alpha_min: float = 0.3,
+                 points_per_axis: int = 5, smoothing_length: float = 0.0):
+        if method not in METHODS:
+            raise CouplingError(f"coupling.void_fraction = {method!r}: one of {list(METHODS)}")
+        self.msh, self.loc, self.method = msh, locator, method
+        self.alpha_min = alpha_min
+        self.bound_hits = 0
+        D0 = dx.functionspace(msh, dx.element("DG", msh, 0))
+        self._dof = dx.cell_dofs(D0)[: locator.n_owned, 0]
+        vol = dx.assemble_vector(dx.create_vector(dx.form(ufl.TestFunction(D0) * ufl.dx)),
+                                 dx.form(ufl.TestFunction(D0) * ufl.dx))
+        self.volume = vol.array_r[self._dof].copy()  # owned cells, in cell order
+        self.alpha_p = fem.Function(D0, name="alpha_p")
+        Ds = dx.functionspace(msh, dx.element("DG", msh, 0, shape=(3,)))
+        self.source = fem.Function(Ds, name="particle_source")
+        self._sdof = dx.cell_dofs(Ds)[: locator.n_owned, 0]
+        if method == "sample-points":
+            if points_per_axis < 2:
+                raise CouplingError(f"coupling.points_per_axis = {points_per_axis}: at least 2")
+            self.offsets = lattice(points_per_axis)
+        if method == "smoothed":
+            if not smoothing_length > 0:
+                raise CouplingError(f"coupling.smoothing_length = {smoothing_length}: must be "
+                                    "> 0 (m) with void_fraction = 'smoothed'")
+            self._setup_smoothing(smoothing_length)
+            self.alpha = fem.Function(self._P1, name="alpha_f")
+        else:
+            self.alpha = fem.Function(D0, name="alpha_f")
+        self.alpha.x.array[:] = 1.0
+        self.rows = self.cells = np.zeros(0, dtype=np.int64)
+        self.weights = np.zeros(0)
+
+    # --- distribution -----------------------------------------------------------------------------
+    def distribute(self, x, radius, cells) -> None:
+        """Set the (particle, cell, weight) triplets for particles at x (n, 3) whose centres lie
+        in ``cells`` (owned cell or -1; collective under MPI)."""
+        if self.method != "sample-points":
+            rows = np.flatnonzero(cells >= 0)
+            self.rows, self.cells, self.weights = rows, cells[rows], np.ones(len(rows))
+            return
+        m = len(self.offsets)
+        n = len(x)
+        comm = self.msh.comm
+        lo, hi = self.loc.box
+        near = np.flatnonzero(np.all((x + radius[:, None] >= lo) & (x - radius[:, None] <= hi),
+                                     axis=1) | (cells >= 0))
+        P = (x[near, None, :] + radius[near, None, None] * self.offsets[None]).reshape(-1, 3)
+        pc = self.loc.update(P, np.repeat(cells[near], m))
+        if comm.size > 1:  # a point on a face between ranks: the lowest rank keeps it
+            idx = np.repeat(near, m) * m + np.tile(np.arange(m), len(near))
+            have = np.full(n * m, comm.size, dtype=np.int64)
+            have[idx[pc >= 0]] = comm.rank
+            owner = np.empty_like(have)
+            comm.Allreduce(have, owner, op=dx.MPI.MIN)
+            pc[owner[idx] != comm.rank] = -1
+        prow = np.repeat(near, m)
+        hit = pc >= 0
+        count = np.bincount(prow[hit], minlength=n).astype(np.float64)
+        if comm.size > 1:
+            tot = np.empty_like(count)
+            comm.Allreduce(count, tot, op=dx.MPI.SUM)
+            count = tot
+        rows, cl = prow[hit], pc[hit]
+        # combine the points of one particle in one cell
+        key = rows * (self.loc.n_owned + 1) + cl
+        uk, inv = np.unique(key, return_inverse=True)
+        w = np.bincount(inv).astype(np.float64)
+        self.rows = uk // (self.loc.n_owned + 1)
+        self.cells = uk % (self.loc.n_owned + 1)
+        self.weights = w / count[self.rows]
+        # a particle whose lattice misses the mesh entirely (e.g. far into a wall) keeps its
+        # volume in its centre cell
+        lost = np.flatnonzero((count == 0) & (cells >= 0))
+        if len(lost):
+            self.rows = np.concatenate([self.rows, lost])
+            self.cells = np.concatenate([self.cells, cells[lost]])
+            self.weights = np.concatenate([self.weights, np.ones(len(lost))])
+
+    # --- void fraction and source -------------------------------------------------------------------
+    def update_alpha(self, radius) -> None:
+        vp = 4.0 / 3.0 * np.pi * radius[self.rows] ** 3
+        ap = np.bincount(self.cells, weights=self.weights * vp,
+                         minlength=self.loc.n_owned).astype(np.float64)  # int64 if empty
+        ap /= self.volume
+        self.alpha_p.x.array[:] = 0.0
+        self.alpha_p.x.array[self._dof] = ap
+        self.alpha_p.x.scatter_forward()
+        if self.method == "smoothed":
+            self._smooth()
+            a = self.alpha.x.array
+        else:
+            a = self.alpha.x.array
+            a[:] = 0.0
+            a[self._dof] = 1.0 - ap
+        low = a < self.alpha_min
+        n_own = self.alpha.function_space.dofmap.index_map.size_local
+        self.bound_hits += int(np.count_nonzero(low[:n_own]))
+        a[low] = self.alpha_min
+        self.alpha.x.scatter_forward()
+
+    def update_source(self, force) -> None:
+        """S = -Σ w F_p / V_c per owned cell, from the per-particle force ``force`` (n, 3)."""
+        S = np.zeros((self.loc.n_owned, 3))
+        for k in range(3):
+            S[:, k] = -np.bincount(self.cells, weights=self.weights * force[self.rows, k],
+                                   minlength=self.loc.n_owned)
+        S /= self.volume[:, None]
+        a = self.source.x.array.reshape(-1, 3)
+        a[:] = 0.0
+        a[self._sdof] = S
+        self.source.x.scatter_forward()
+
+    def source_integral(self) -> np.ndarray:
+        """∫ S dx over the whole mesh (collective), for the momentum balance."""
+        a = self.source.x.array.reshape(-1, 3)[self._sdof]
+        local = (a * self.volume[:, None]).sum(axis=0)
+        out = np.empty(3)
+        self.msh.comm.Allreduce(local, out, op=dx.MPI.SUM)
+        return out
+
+    # --- smoothing -----------------------------------------------------------------------------------
+    def _setup_smoothing(self, L: float) -> None:
+        msh = self.msh
+        self._P1 = dx.functionspace(msh, dx.element("Lagrange", msh, 1))
+        phi, psi = ufl.TrialFunction(self._P1), ufl.TestFunction(self._P1)
+        a = dx.form((phi * psi + L * L * ufl.inner(ufl.grad(phi), ufl.grad(psi))) * ufl.dx)
+        self._A = dx.assemble_matrix(dx.create_matrix(a), a)
+        self._L = dx.form(self.alpha_p * psi * ufl.dx)
+        self._b = dx.create_vector(self._L)
+        self._ap1 = fem.Function(self._P1)
+        ksp = PETSc.KSP().create(msh.comm)
+        ksp.setOperators(self._A)
+        ksp.setType("cg")
+        ksp.getPC().setType("jacobi")
+        ksp.setTolerances(rtol=1e-12, atol=1e-14)
+        self._ksp = ksp
+
+    def _smooth(self) -> None:
+        dx.assemble_vector(self._b, self._L)
+        x = dx.petsc_vec(self._ap1)
+        self._ksp.solve(self._b, x)
+        if self._ksp.getConvergedReason() <= 0:
+            raise CouplingError(f"void fraction smoothing: CG did not converge (reason "
+                                f"{self._ksp.getConvergedReason()})")
+        self._ap1.x.scatter_forward()
+        self.alpha.x.array[:] = 1.0 - self._ap1.x.array

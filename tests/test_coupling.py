@@ -1,0 +1,236 @@
+"""CFD-DEM coupling: drag laws in their limits, a settling sphere (one- and two-way), a fixed bed
+against Ergun, the momentum balance of the source term, and the parallel run."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from coupling.errors import CouplingError
+from coupling.forces import beetstra, di_felice, gidaspow, rong, schiller_naumann
+from coupling.locate import Locator
+from coupling.manager import CouplingConfig, CouplingManager
+from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet
+from fem_fluid import _dolfinx as dx
+from fem_fluid.boundary import NoSlip, Outlet, Slip, VelocityInlet
+from fem_fluid.params import FluidParams
+from fem_fluid.probe import PointProbe
+from meshes import generators
+
+G = (0.0, 0.0, -9.81)
+RHO_P = 2500.0
+
+
+def _materials(E=1e6):
+    return MaterialTable([Material("glass", density=RHO_P, poisson=0.25, youngs=E)],
+                         {("glass", "glass"): Interaction(0.8)})
+
+
+# --- the laws ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("law", [di_felice, schiller_naumann, gidaspow, rong, beetstra])
+def test_every_drag_law_is_stokes_drag_for_a_lone_slow_sphere(law):
+    """ε = 1, Re -> 0: β -> 3π μ d (Dallavalle's C_d Re -> 23.04, 4 % below 24, in Di Felice's
+    and Rong's laws)."""
+    d, mu = 1e-4, 1e-3
+    ref = 3 * math.pi * mu * d
+    tol = 0.041 if law in (di_felice, rong) else 1e-6
+    assert law.beta(d, 1.0, 1e-12, 1000.0, mu) == pytest.approx(ref, rel=tol)
+
+
+def test_dense_limits_are_ergun_and_carman_kozeny():
+    """Per unit bed volume, n β w = ε (dp/dx): Gidaspow gives Ergun's Δp exactly; Beetstra's
+    viscous term is Carman-Kozeny (180 instead of 150)."""
+    d, mu, rho, U = 1e-3, 1e-3, 1000.0, 0.01
+    for eps in (0.4, 0.5, 0.7):
+        n = (1 - eps) / (math.pi * d**3 / 6)
+        w = U / eps
+        ergun = 150 * mu * U * (1 - eps) ** 2 / (eps**3 * d * d) + 1.75 * rho * U * U * (1 - eps) / (eps**3 * d)
+        assert n * gidaspow.beta(d, eps, w, rho, mu) * w / eps == pytest.approx(ergun, rel=1e-12)
+        carman = 180 * mu * U * (1 - eps) ** 2 / (eps**3 * d * d)
+        b = n * beetstra.beta(d, eps, 1e-12 * w, rho, mu) * w / eps
+        assert b == pytest.approx(carman, rel=0.15)  # + its dilute term ε²(1 + 1.5√φ)
+
+
+def test_voidage_exponents_give_richardson_zaki():
+    """Model-A drag in a homogeneous Stokes bed: U/u_t = ε^(χ+1); Di Felice and Wen-Yu give
+    Richardson-Zaki's n ≈ 4.65-4.7 (Richardson & Zaki 1954: 4.65)."""
+    d, mu, rho = 1e-4, 1e-3, 1000.0
+    for law in (di_felice, schiller_naumann):
+        b1 = law.beta(d, 1.0, 1e-9, rho, mu)
+        b = law.beta(d, 0.6, 1e-9, rho, mu)
+        # equilibrium: β(ε) U/ε = ε V Δρ g = ε β(1) u_t  =>  U/u_t = ε² β(1)/β(ε)
+        n = math.log(0.6**2 * b1 / b) / math.log(0.6)
+        assert n == pytest.approx(4.7 if law is di_felice else 4.65, abs=0.01)
+
+
+def test_scene_errors_name_the_key():
+    with pytest.raises(CouplingError, match=r"forces = 'drag:stokes'"):
+        CouplingConfig(forces=("drag:stokes",))
+    with pytest.raises(CouplingError, match=r"mode = 'three-way'"):
+        CouplingConfig(mode="three-way")
+    with pytest.raises(CouplingError, match="at most one drag law"):
+        CouplingConfig(forces=("drag:di-felice", "drag:rong"))
+
+
+# --- a settling sphere ---------------------------------------------------------------------------------
+def _box(comm):
+    return generators.load("closed-box", comm, lx=0.02, ly=0.02, lz=0.04, level=0)
+
+
+def _start_above_a_rank_boundary(comm):
+    """A point 0.1 mm above the first place where a vertical line changes owner rank."""
+    loc = Locator(_box(comm).mesh)
+    z = np.linspace(0.035, 0.005, 301)
+    for x, y in ((0.0101, 0.0099), (0.005, 0.005), (0.015, 0.015), (0.005, 0.015)):
+        P = np.column_stack([np.full_like(z, x), np.full_like(z, y), z])
+        own = np.where(loc.search(P) >= 0, comm.rank, comm.size)
+        owner = np.empty_like(own)
+        comm.Allreduce(own, owner, op=dx.MPI.MIN)
+        k = np.flatnonzero(np.diff(owner))
+        if len(k):
+            return (x, y, z[k[0] + 1] + 1e-4)
+    return (0.0101, 0.0099, 0.032)
+
+
+def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pressure-gradient"),
+              start=(0.0101, 0.0099, 0.032)):
+    """One sphere released at rest in a closed box of liquid (2 x 2 x 4 cm, 2k tetrahedra)."""
+    tm = _box(comm)
+    params = FluidParams(density=1000.0, viscosity=mu, dt=dt, scheme="bdf1", gravity=G,
+                         steady=mode == "one-way")
+    ps = ParticleSet()
+    ps.add([start], radius=d / 2, density=RHO_P)
+    dem = DEMSolver(ps, _materials(), gravity=G, pair_contacts=mode == "four-way")
+    cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params,
+                         {k: NoSlip() for k in tm.facet_names}, dem,
+                         CouplingConfig(mode=mode, forces=forces))
+    t, v, owners = [], [], []
+    for _ in range(steps):
+        cm.step(dt)
+        t.append(dem.t)
+        v.append(-ps.v[0, 2])
+        owners.append(comm.allreduce(comm.rank if cm._cell_by_gid[0] >= 0 else comm.size,
+                                     op=dx.MPI.MIN))
+    return np.array(t), np.array(v), cm, owners
+
+
+def _terminal_sn(d, mu, rho=1000.0):
+    def balance(v):
+        re = rho * d * v / mu
+        cd = 24 / re * (1 + 0.15 * re**0.687)
+        return 0.5 * rho * cd * math.pi * d * d / 4 * v * v - (RHO_P - rho) * 9.81 * math.pi * d**3 / 6
+    return brentq(balance, 1e-12, 10.0)
+
+
+def test_one_way_settling_reaches_schiller_naumann_terminal_velocity(comm):
+    """d = 1 mm, Re_t ≈ 0.8: terminal velocity from the SN balance (with the buoyancy carried
+    by the hydrostatic ∇p of the fluid) to 1e-6, and the Stokes-like approach."""
+    d, mu = 1e-3, 0.1
+    t, v, cm, _ = _settling(comm, "one-way", d, mu, 2e-3, 40)
+    vt = _terminal_sn(d, mu)
+    assert v[-1] == pytest.approx(vt, rel=1e-6)
+    assert cm.summary()["particle_steps_outside_mesh"] == 0
+
+
+def test_one_way_transient_has_the_stokes_time_constant(comm):
+    """d = 0.2 mm in μ = 0.1 Pa s (Re_t ≈ 4e-4): v = v_t (1 - exp(-t/τ)), τ = ρ_p d²/(18 μ)
+    (no added mass modelled); fluid steps of τ/20, each of many implicit DEM sub-steps."""
+    d, mu = 2e-4, 0.1
+    tau = RHO_P * d * d / (18 * mu)
+    t, v, _, _ = _settling(comm, "one-way", d, mu, tau / 20, 60)
+    vt = _terminal_sn(d, mu)
+    exact = vt * (1 - np.exp(-t / tau))
+    assert np.max(np.abs(v - exact)) < 0.01 * vt
+
+
+def test_two_way_settling_sphere_in_a_large_box(comm):
+    """The sphere (d = 0.25 mm) is 1/16 of a cell: its own wake (the source term) and α_f
+    change its terminal velocity by less than 1 % (measured -0.16 %)."""
+    d, mu = 2.5e-4, 0.01
+    t, v, cm, _ = _settling(comm, "two-way", d, mu, 2e-3, 50)
+    vt = _terminal_sn(d, mu)
+    assert v[-1] == pytest.approx(vt, rel=0.01)
+    assert cm.momentum_balance() < 1e-10
+
+
+@pytest.mark.mpi
+def test_parallel_two_way_settling_matches_the_serial_run(comm):
+    """The sphere falls through the rank boundary (both ranks own it in turn); its velocity
+    history matches the serial run to the fluid solver's round-off."""
+    d, mu = 2.5e-4, 0.01
+    x0 = _start_above_a_rank_boundary(comm)
+    _, v, cm, owners = _settling(comm, "two-way", d, mu, 2e-3, 30, start=x0)
+    ser = None
+    if comm.rank == 0:
+        ser = _settling(dx.MPI.COMM_SELF, "two-way", d, mu, 2e-3, 30, start=x0)[1]
+    ser = comm.bcast(ser, root=0)
+    assert np.allclose(v, ser, rtol=1e-8, atol=0)
+    if comm.size > 1:
+        assert len(set(owners)) > 1
+    assert cm.momentum_balance() < 1e-10
+
+
+# --- a fixed bed ---------------------------------------------------------------------------------------
+def _bed(comm, method, velocities, steps=25):
+    """A bed of frozen 0.5 mm spheres on a lattice (ε = 0.5) filling a 1 cm square column from
+    z = 1 to 3 cm; plug flow (slip side walls) at superficial velocity U from below; Δp/L between
+    two points 4 mm inside the bed (a 1 cm bed, 2.5 mm inside, is still within the smeared bed
+    ends: -5 % smoothed, +3.5 % sample points)."""
+    W, d, eps_t = 0.01, 5e-4, 0.5
+    tm = generators.load("closed-box", comm, lx=W, ly=W, lz=0.04, level=0)
+    s = W / 20
+    sz = math.pi / 6 * d**3 / (s * s * (1 - eps_t))
+    xs = s * (np.arange(20) + 0.5)
+    nz = int(round(0.02 / sz))
+    zs = 0.01 + sz * (np.arange(nz) + 0.5)
+    X = np.stack(np.meshgrid(xs, xs, zs, indexing="ij"), -1).reshape(-1, 3)
+    eps = 1 - len(X) * math.pi / 6 * d**3 / (W * W * nz * sz)
+    ps = ParticleSet(len(X))
+    ps.add(X, radius=d / 2, density=RHO_P)
+    dem = DEMSolver(ps, _materials(), pair_contacts=False)
+    out = []
+    for U in velocities:
+        params = FluidParams(density=1000.0, viscosity=1e-3, dt=2e-4, scheme="bdf1")
+        bnd = {"zmin": VelocityInlet(velocity=U), "zmax": Outlet(),
+               **{k: Slip() for k in ("xmin", "xmax", "ymin", "ymax")}}
+        cfg = CouplingConfig(mode="two-way", forces=("drag:gidaspow", "pressure-gradient"),
+                             void_fraction=method, frozen_particles=True, smoothing_length=2 * d)
+        cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params, bnd, dem, cfg)
+        probe = PointProbe(tm.mesh, [[W / 2, W / 2, 0.014], [W / 2, W / 2, 0.026]])
+        for _ in range(steps):
+            cm.step(params.dt)
+        p = probe(cm.fluid.pressure())[:, 0]
+        ergun = (150 * 1e-3 * U * (1 - eps) ** 2 / (eps**3 * d * d)
+                 + 1.75 * 1000.0 * U * U * (1 - eps) / (eps**3 * d))
+        out.append(((p[0] - p[1]) / 0.012 / ergun - 1, cm.momentum_balance()))
+    return out
+
+
+@pytest.mark.parametrize("method, tol", [("smoothed", 0.01), ("sample-points", 0.03)])
+def test_fixed_bed_pressure_drop_is_ergun(comm, method, tol):
+    """Re_p = 0.5 and 25 (viscous and inertial Ergun terms), Gidaspow drag, model A: Δp/L within
+    3 % of Ergun (measured: smoothed 0.1 %, sample points 1.1-1.6 %); the source
+    integral balances the particle forces to round-off."""
+    for err, balance in _bed(comm, method, (1e-3, 5e-2)):
+        assert abs(err) < tol
+        assert balance < 1e-10
+
+
+def test_an_explicit_source_refuses_a_fluid_step_beyond_the_drag_relaxation(comm):
+    with pytest.raises(CouplingError, match=r"fluid.dt = 0.05 s: the particle drag relaxes"):
+        W, d = 0.01, 5e-4
+        tm = generators.load("closed-box", comm, lx=W, ly=W, lz=0.03, level=0)
+        xs = np.linspace(0.001, 0.009, 12)
+        X = np.stack(np.meshgrid(xs, xs, xs + 0.01, indexing="ij"), -1).reshape(-1, 3)
+        ps = ParticleSet(len(X))
+        ps.add(X, radius=d / 2, density=RHO_P)
+        dem = DEMSolver(ps, _materials(), pair_contacts=False)
+        params = FluidParams(density=1000.0, viscosity=1e-3, dt=0.05, scheme="bdf1")
+        bnd = {"zmin": VelocityInlet(velocity=0.01), "zmax": Outlet(),
+               **{k: Slip() for k in ("xmin", "xmax", "ymin", "ymax")}}
+        cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params, bnd, dem,
+                             CouplingConfig(mode="two-way", forces=("drag:gidaspow",),
+                                            frozen_particles=True))
+        for _ in range(3):
+            cm.step(params.dt)
