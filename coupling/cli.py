@@ -17,14 +17,17 @@ def _run(args) -> int:
     from fem_fluid import _dolfinx as dx
     from meshes.load import MeshError
 
+    from dem.errors import DEMError
+
+    from .errors import CouplingError
     from .run import run_scene
-    from .scene import SceneError, load_scene
+    from .scene import load_scene
 
     comm = dx.MPI.COMM_WORLD
     try:
         sc = load_scene(args.scene)
         summary = run_scene(sc, output_dir=args.output, comm=comm)
-    except (SceneError, MeshError) as e:
+    except (CouplingError, MeshError, DEMError) as e:
         if comm.rank == 0:
             print(f"vansdem: scene error: {e}", file=sys.stderr)
         return 2
@@ -33,7 +36,8 @@ def _run(args) -> int:
             print(f"vansdem: fluid solver error: {e}", file=sys.stderr)
         return 3
     if comm.rank == 0:
-        keys = [k for k in ("cD", "cL", "dp", "cD_max", "cL_max", "St") if summary.get(k) is not None]
+        keys = [k for k in ("cD", "cL", "dp", "cD_max", "cL_max", "St", "particles", "vz_mean",
+                            "momentum_balance") if summary.get(k) is not None]
         print("[vansdem] results: " + ", ".join(f"{k} = {summary[k]:.6g}" for k in keys))
         print(f"[vansdem] wall time {summary['wall_total_s']:.1f} s; written to "
               f"{summary['fields']}, {summary['history']} and summary.json beside them")

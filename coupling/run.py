@@ -1,7 +1,7 @@
 """Run a scene: mesh, fluid solver, time loop, output, summary.
 
-Until the coupled loop (``manager.py``) exists, scenes are fluid-only; this module is what
-``vansdem run`` calls.
+Fluid-only scenes run here; scenes with ``[particles]`` and ``[coupling]`` go to
+:mod:`coupling.coupled_run`.  This module is what ``vansdem run`` calls.
 """
 
 from __future__ import annotations
@@ -92,6 +92,13 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print) ->
         f"{comm.size} rank(s), DOLFINx {dx.dolfinx.__version__}")
 
     fl = sc.fluid
+    if sc.particles is not None:
+        from .coupled_run import run_coupled
+
+        summary = {"scene": sc.scene.name, "scene_file": os.path.abspath(sc.path),
+                   "dolfinx": dx.dolfinx.__version__, "ranks": comm.size,
+                   "cells": tm.num_cells(), "element": fl.params.element, "wall_mesh_s": t_mesh}
+        return run_coupled(sc, tm, out, comm, say, _Recorder(sc, None, tm, comm), summary, wall0)
     solver = fem_fluid.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, fl.params, fl.boundaries)
     say(f"[vansdem] fluid: {fl.params.element}, {solver.num_dofs} dofs, solver preset "
         f"'{solver.preset}', set-up {solver.setup_s:.1f} s")

@@ -16,13 +16,18 @@ import types
 import typing
 from dataclasses import dataclass
 
+from dem.errors import DEMError
+from dem.insertion import SizeDistribution
 from fem_fluid.boundary import NoSlip, Outlet, Slip, VelocityInlet, WallFunction
 from fem_fluid.errors import FluidError
 from fem_fluid.params import FluidParams, SolverOptions, Stabilisation
 from meshes.load import MeshError
 
+from .errors import CouplingError
+from .manager import CouplingConfig
 
-class SceneError(Exception):
+
+class SceneError(CouplingError):
     """A scene that cannot be run; the message names the key, the value and what is allowed."""
 
 
@@ -146,11 +151,125 @@ class FluidSection:
 
 
 @dataclass(frozen=True)
+class MaterialSpec:
+    """``[particles.materials.NAME]``: see :class:`dem.Material`."""
+
+    density: float
+    poisson: float
+    youngs: float | None = None
+    shear: float | None = None
+
+
+@dataclass(frozen=True)
+class InteractionSpec:
+    """``[[particles.interactions]]``: a material pair and its contact properties."""
+
+    pair: tuple
+    restitution: float
+    friction: float = 0.0
+    rolling_friction: float = 0.0
+
+    def __post_init__(self):
+        _req(len(self.pair) == 2 and all(isinstance(m, str) for m in self.pair), "pair",
+             list(self.pair), "two material names")
+
+
+@dataclass(frozen=True)
+class PointsSpec:
+    """``[[particles.points]]``: spheres at given centres (m), one diameter."""
+
+    positions: tuple
+    diameter: float
+    material: str = ""
+    velocity: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        _req(len(self.positions) > 0 and all(isinstance(p, (list, tuple)) and len(p) == 3
+                                             for p in self.positions), "positions",
+             list(self.positions), "a list of [x, y, z] centres")
+        _req(self.diameter > 0, "diameter", self.diameter, "must be > 0 (m)")
+
+
+@dataclass(frozen=True)
+class LatticeSpec:
+    """``[[particles.lattice]]``: spheres on a simple cubic lattice filling the box
+    [lower, upper]: centres at lower + spacing (i + 1/2) along each axis."""
+
+    lower: tuple
+    upper: tuple
+    spacing: tuple
+    diameter: float
+    material: str = ""
+
+    def __post_init__(self):
+        _req(len(self.lower) == 3 and len(self.upper) == 3
+             and all(a < b for a, b in zip(self.lower, self.upper)), "lower/upper",
+             [list(self.lower), list(self.upper)], "two corners [x, y, z], lower < upper")
+        _req(len(self.spacing) == 3 and all(h > 0 for h in self.spacing), "spacing",
+             list(self.spacing), "three lattice spacings > 0 (m)")
+        _req(self.diameter > 0, "diameter", self.diameter, "must be > 0 (m)")
+
+    def centres(self):
+        import numpy as np
+
+        axes = [lo + h * (np.arange(int(round((hi - lo) / h))) + 0.5)
+                for lo, hi, h in zip(self.lower, self.upper, self.spacing)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+
+
+@dataclass(frozen=True)
+class InsertSpec:
+    """``[[particles.insert]]``: a birth rate (particles/s) through a disk (centre, normal,
+    radius) or into a box (lower, upper); sizes from ``[size]`` (see
+    :class:`dem.insertion.SizeDistribution`)."""
+
+    rate: float
+    velocity: tuple
+    size: SizeDistribution
+    material: str = ""
+    centre: tuple = ()
+    normal: tuple = ()
+    radius: float = 0.0
+    lower: tuple = ()
+    upper: tuple = ()
+    velocity_spread: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        disk = bool(self.centre or self.normal or self.radius)
+        box = bool(self.lower or self.upper)
+        _req(disk != box, "region", "disk" if disk else "none",
+             "give a disk (centre, normal, radius) or a box (lower, upper), not both")
+
+
+@dataclass(frozen=True)
+class ParticlesSection:
+    """``[particles]``: materials, interactions, initial particles and insertion, DEM walls (the
+    mesh boundary tags the particles collide with), outlets (tags of plane boundaries behind
+    which particles are removed), the DEM step (``dt``, or as a fraction of the Rayleigh time)."""
+
+    materials: dict
+    interactions: tuple
+    wall_material: str = ""
+    walls: tuple = ()
+    outlets: tuple = ()
+    points: tuple = ()
+    lattice: tuple = ()
+    insert: tuple = ()
+    gravity: tuple = (0.0, 0.0, -9.81)
+    dt: float = 0.0
+    rayleigh_fraction: float = 0.2
+    rolling: str = "none"
+
+
+@dataclass(frozen=True)
 class Scene:
     path: str
     scene: SceneSection
     mesh: MeshSection
     fluid: FluidSection
+    particles: ParticlesSection | None = None
+    coupling: CouplingConfig | None = None
 
     @property
     def output_dir(self) -> str:
@@ -222,7 +341,7 @@ def build(cls, table: dict, path: str, skip: tuple[str, ...] = ()):
         kwargs[k] = v
     try:
         return cls(**kwargs)
-    except (SceneError, FluidError, MeshError) as e:
+    except (CouplingError, FluidError, MeshError, DEMError) as e:
         raise SceneError(f"{path}.{e}") from None
 
 
@@ -271,6 +390,42 @@ def _fluid(table: dict) -> FluidSection:
     )
 
 
+def _particles(t: dict) -> ParticlesSection:
+    if not isinstance(t, dict):
+        raise SceneError(f"particles = {t!r}: must be a table")
+    t = dict(t)
+    mats = t.pop("materials", None)
+    if not mats or not isinstance(mats, dict):
+        raise SceneError("particles.materials: missing; one table per material name")
+    t["materials"] = {k: build(MaterialSpec, v, f"particles.materials.{k}") for k, v in mats.items()}
+    inter = t.pop("interactions", None)
+    if not inter or not isinstance(inter, list):
+        raise SceneError("particles.interactions: missing; a [[particles.interactions]] table "
+                         "per material pair")
+    t["interactions"] = tuple(build(InteractionSpec, v, f"particles.interactions[{i}]")
+                              for i, v in enumerate(inter))
+    for key, cls in (("points", PointsSpec), ("lattice", LatticeSpec), ("insert", InsertSpec)):
+        items = t.pop(key, [])
+        if not isinstance(items, list):
+            raise SceneError(f"particles.{key}: must be a list of tables ([[particles.{key}]])")
+        t[key] = tuple(build(cls, v, f"particles.{key}[{i}]") for i, v in enumerate(items))
+    p = build(ParticlesSection, t, "particles")
+    names = set(p.materials)
+    for i, it in enumerate(p.interactions):
+        for m in it.pair:
+            _req(m in names, f"particles.interactions[{i}].pair", list(it.pair),
+                 f"material names from particles.materials {sorted(names)}")
+    for key in ("points", "lattice", "insert"):
+        for i, spec in enumerate(getattr(p, key)):
+            _req(not spec.material or spec.material in names, f"particles.{key}[{i}].material",
+                 spec.material, f"one of {sorted(names)} (empty: the first)")
+    _req(not p.wall_material or p.wall_material in names, "particles.wall_material",
+         p.wall_material, f"one of {sorted(names)}")
+    _req(len(p.gravity) == 3, "particles.gravity", list(p.gravity), "three numbers (m/s^2)")
+    _req(p.dt >= 0, "particles.dt", p.dt, "must be >= 0 (s; 0: from rayleigh_fraction)")
+    return p
+
+
 def load_scene(path: str) -> Scene:
     """Read and validate a scene file; raises :class:`SceneError` with the offending key."""
     if not os.path.isfile(path):
@@ -280,7 +435,7 @@ def load_scene(path: str) -> Scene:
             data = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{path}: not valid TOML: {e}") from None
-    allowed = {"scene", "mesh", "fluid"}
+    allowed = {"scene", "mesh", "fluid", "particles", "coupling"}
     for k in data:
         if k not in allowed:
             raise SceneError(f"{k}: unknown section; allowed sections are {sorted(allowed)}")
@@ -290,7 +445,14 @@ def load_scene(path: str) -> Scene:
     scene = build(SceneSection, data.get("scene", {}), "scene")
     mesh = build(MeshSection, data["mesh"], "mesh")
     fluid = _fluid(data["fluid"])
-    sc = Scene(path=path, scene=scene, mesh=mesh, fluid=fluid)
+    if ("particles" in data) != ("coupling" in data):
+        raise SceneError("[particles] and [coupling]: a coupled scene needs both sections")
+    particles = coupling = None
+    if "particles" in data:
+        particles = _particles(data["particles"])
+        coupling = build(CouplingConfig, data["coupling"], "coupling")
+    sc = Scene(path=path, scene=scene, mesh=mesh, fluid=fluid, particles=particles,
+               coupling=coupling)
     check(sc)
     return sc
 
@@ -311,6 +473,16 @@ def check(sc: Scene) -> None:
 
 def check_tags(sc: Scene, facet_names: dict[str, int]) -> None:
     """Boundary names of the scene against the tags of the mesh (after the mesh is built)."""
+    _check_fluid_tags(sc, facet_names)
+    if sc.particles is not None:
+        for key in ("walls", "outlets"):
+            for name in getattr(sc.particles, key):
+                _req(name in facet_names, f"particles.{key}", name,
+                     f"a mesh boundary tag, one of {sorted(facet_names)}")
+
+
+def _check_fluid_tags(sc: Scene, facet_names: dict[str, int]) -> None:
+    """The fluid boundary conditions cover exactly the mesh tags."""
     for name in sc.fluid.boundaries:
         if name not in facet_names:
             raise SceneError(f"fluid.boundaries.{name}: the mesh has no boundary tag {name!r}; "

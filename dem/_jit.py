@@ -12,6 +12,7 @@ fresh cache.  The base is ``$NUMBA_CACHE_DIR`` if set, else ``dem/__pycache__`` 
 ``~/.cache/vansdem/numba`` where the package is read-only).
 """
 
+import contextlib
 import hashlib
 import os
 
@@ -20,8 +21,9 @@ import numba
 numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
 
 
-def _cache_dir() -> str:
-    here = os.path.dirname(os.path.abspath(__file__))
+def cache_dir(here: str, tag: str) -> str:
+    """A numba cache directory for the kernels of the package directory ``here``, named after a
+    hash of its sources (and numba's version)."""
     h = hashlib.sha1(numba.__version__.encode())
     for name in sorted(os.listdir(here)):
         if name.endswith(".py"):
@@ -35,7 +37,19 @@ def _cache_dir() -> str:
         writable = False
     if not writable:
         base = os.path.join(os.path.expanduser("~"), ".cache", "vansdem", "numba")
-    return os.path.join(base, f"dem-{h.hexdigest()[:12]}")
+    return os.path.join(base, f"{tag}-{h.hexdigest()[:12]}")
 
 
-numba.config.CACHE_DIR = _cache_dir()
+@contextlib.contextmanager
+def cache_for(here: str, tag: str):
+    """Kernels decorated inside this block cache under :func:`cache_dir` of ``here`` (numba
+    picks a function's cache directory when it is decorated)."""
+    old = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = cache_dir(here, tag)
+    try:
+        yield
+    finally:
+        numba.config.CACHE_DIR = old
+
+
+numba.config.CACHE_DIR = cache_dir(os.path.dirname(os.path.abspath(__file__)), "dem")

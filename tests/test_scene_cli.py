@@ -103,3 +103,41 @@ def test_mesh_generator_parameters_are_checked_at_load(tmp_path, mesh, words):
         load_scene(path)
     for w in words:
         assert w in str(e.value), str(e.value)
+
+
+BED = os.path.join(ROOT, "scenes", "packed_bed.toml")
+
+
+@pytest.mark.parametrize("old, new, words", [
+    ('forces = ["drag:gidaspow", "pressure-gradient"]', 'forces = ["drag:ergun"]',
+     ["coupling.forces", "drag:ergun", "drag:gidaspow"]),
+    ('mode = "two-way"', 'mode = "2-way"', ["coupling.mode", "2-way", "four-way"]),
+    ('void_fraction = "smoothed"', 'void_fraction = "exact"', ["coupling.void_fraction", "exact"]),
+    ('pair = ["glass", "glass"]', 'pair = ["glass", "steel"]',
+     ["particles.interactions[0].pair", "steel", "glass"]),
+    ('diameter = 5.0e-4', 'diameter = -1.0', ["particles.lattice[0].diameter", "-1.0"]),
+    ('youngs = 1.0e6', 'youngs = 1.0e6\nhardness = 3', ["particles.materials.glass.hardness",
+                                                       "unknown key"]),
+    ('[coupling]', '[coupled]', ["coupled", "unknown section"]),
+])
+def test_bad_coupled_scene_values_are_named(tmp_path, old, new, words):
+    text = open(BED).read()
+    assert old in text
+    path = write(str(tmp_path), text.replace(old, new, 1))
+    with pytest.raises(SceneError) as e:
+        load_scene(path)
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_packed_bed_scene_runs_and_matches_ergun(tmp_path):
+    """``vansdem run scenes/packed_bed.toml``: Δp/L between the probes against Ergun's
+    13.4 kPa/m (measured +0.1 %)."""
+    out = str(tmp_path / "bed")
+    assert cli.main(["run", BED, "-o", out]) == 0
+    s = json.load(open(os.path.join(out, "summary.json")))
+    eps, d, U, mu, rho = 0.5, 5e-4, 0.01, 1e-3, 1000.0
+    ergun = 150 * mu * U * (1 - eps) ** 2 / (eps**3 * d * d) + 1.75 * rho * U * U * (1 - eps) / (eps**3 * d)
+    assert abs(s["dp"] / 0.012 / ergun - 1) < 0.03
+    assert s["momentum_balance"] < 1e-10 and s["particles"] == 15200
+    assert os.path.exists(os.path.join(s["particles_dir"], "particles_00000.vtk"))

@@ -4,7 +4,13 @@ Scene names (``coupling.forces``): ``drag:<law>`` with law one of :data:`kernel.
 ``pressure-gradient``, ``buoyancy``, ``saffman``, ``magnus``, ``rotational-drag``.
 """
 
-from .kernel import BUOY, DRAG, DRAG_LAWS, GRADP, MAGNUS, MODEL_B, N_FLAGS, SAFFMAN, TORQUE
+import os
+
+from dem._jit import cache_for
+
+# the kernel calls into every law's module: one cache keyed by all of them (see dem/_jit.py)
+with cache_for(os.path.dirname(os.path.abspath(__file__)), "forces"):
+    from .kernel import BUOY, DRAG, DRAG_LAWS, GRADP, MAGNUS, MODEL_B, N_FLAGS, SAFFMAN, TORQUE
 
 FORCES = {"pressure-gradient": GRADP, "buoyancy": BUOY, "saffman": SAFFMAN, "magnus": MAGNUS,
           "rotational-drag": TORQUE}

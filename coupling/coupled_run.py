@@ -1,0 +1,172 @@
+"""Run a coupled scene: particles from the scene, the CouplingManager loop, output, summary."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io as _io
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet, Walls
+from dem.insertion import Box, Disk, Inserter
+from dem.io import write_vtk
+from dem.walls import read_gmsh
+from fem_fluid import _dolfinx as dx
+from fem_fluid.io import FieldOutput, write_atomic, write_json_atomic
+from meshes import generators
+
+from .manager import CouplingManager
+from .scene import Scene, SceneError
+
+
+def _mesh_path(sc: Scene, comm) -> str:
+    if sc.mesh.file:
+        return sc.mesh.file
+    path = generators.generate(sc.mesh.generator, sc.mesh.generator_params())[1] if comm.rank == 0 else None
+    return comm.bcast(path, root=0)
+
+
+def _outlet_plane(name, V, F, centre_of_domain):
+    """(point, inward normal) of a plane boundary made of triangles V[F]."""
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    nrm = np.cross(b - a, c - a)
+    n0 = nrm[0] / np.linalg.norm(nrm[0])
+    if not np.allclose(np.abs(nrm / np.linalg.norm(nrm, axis=1)[:, None] @ n0), 1.0, atol=1e-6):
+        raise SceneError(f"particles.outlets = {name!r}: an outlet must be a plane boundary")
+    p = V[np.unique(F)].mean(axis=0)
+    return p, n0 if n0 @ (centre_of_domain - p) > 0 else -n0
+
+
+def build_dem(sc: Scene, tm, comm) -> tuple[DEMSolver, list]:
+    """The DEM solver with the scene's materials, walls, outlets and initial particles, and
+    its inserters."""
+    P = sc.particles
+    names = list(P.materials)
+    index = {m: i for i, m in enumerate(names)}
+    mats = [Material(m, density=s.density, poisson=s.poisson, youngs=s.youngs, shear=s.shear)
+            for m, s in P.materials.items()]
+    table = MaterialTable(mats, {tuple(it.pair): Interaction(it.restitution, friction=it.friction,
+                                                             rolling_friction=it.rolling_friction)
+                                 for it in P.interactions})
+    walls = Walls()
+    outlets = []
+    if P.walls or P.outlets:
+        tri = read_gmsh(_mesh_path(sc, comm))
+        allv = np.concatenate([v for v, _ in tri.values()])
+        centre = allv.mean(axis=0)
+        wm = index[P.wall_material] if P.wall_material else 0
+        for name in P.walls:
+            V, F = tri[name]
+            walls.triangles(V, F, material=wm, tag=name)
+        for name in P.outlets:
+            outlets.append(_outlet_plane(name, *tri[name], centre))
+    ps = ParticleSet()
+    for spec in P.points:
+        m = index[spec.material] if spec.material else 0
+        X = np.asarray(spec.positions, float)
+        ps.add(X, radius=spec.diameter / 2, density=mats[m].density, material=m,
+               v=np.tile(np.asarray(spec.velocity, float), (len(X), 1)))
+    for spec in P.lattice:
+        m = index[spec.material] if spec.material else 0
+        ps.add(spec.centres(), radius=spec.diameter / 2, density=mats[m].density, material=m)
+    inserters = []
+    for spec in P.insert:
+        m = index[spec.material] if spec.material else 0
+        region = (Disk(spec.centre, spec.normal, spec.radius) if spec.radius
+                  else Box(spec.lower, spec.upper))
+        inserters.append(Inserter(region, spec.rate, spec.velocity, spec.size,
+                                  mats[m].density, material=m,
+                                  velocity_spread=spec.velocity_spread, seed=spec.seed))
+    dem = DEMSolver(ps, table, walls, gravity=P.gravity, rolling=P.rolling,
+                    rayleigh_fraction=P.rayleigh_fraction, outlets=outlets,
+                    pair_contacts=sc.coupling.mode == "four-way")
+    return dem, inserters
+
+
+def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wall0: float) -> dict:
+    fl = sc.fluid
+    dem, inserters = build_dem(sc, tm, comm)
+    cfg = sc.coupling
+    dt_f = fl.params.dt
+    if sc.particles.dt > 0:
+        if cfg.sub_steps:
+            raise SceneError("particles.dt and coupling.sub_steps: give one of them")
+        cfg = dataclasses.replace(cfg, sub_steps=max(1, math.ceil(dt_f / sc.particles.dt - 1e-9)))
+    cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, fl.params, fl.boundaries, dem, cfg)
+    recorder.solver = cm.fluid
+    N, dt_p = cm.sub_steps(dt_f)
+    say(f"[vansdem] coupled ({cfg.mode}): {dem.particles.n_alive} particles, fluid "
+        f"{cm.fluid.num_dofs} dofs, dt_f = {dt_f:.4g} s = {N} x dt_p {dt_p:.4g} s, forces "
+        f"{', '.join(cfg.forces)}, void fraction '{cfg.void_fraction}'")
+    fields = FieldOutput(cm.fluid, os.path.join(out, "fields"))
+    pdir = os.path.join(out, "particles")
+    if comm.rank == 0:
+        os.makedirs(pdir, exist_ok=True)
+    n_steps = int(round(sc.scene.end_time / dt_f))
+    out_every = (max(1, int(round(sc.scene.output_interval / dt_f)))
+                 if sc.scene.output_interval > 0 else 0)
+    frame = 0
+
+    def write(t):
+        nonlocal frame
+        fields.write(t)
+        if comm.rank == 0:
+            write_vtk(os.path.join(pdir, f"particles_{frame:05d}.vtk"), dem.particles)
+        frame += 1
+
+    history = []
+    cm.initialise()
+    write(0.0)
+    last = time.perf_counter()
+    for n in range(1, n_steps + 1):
+        for ins in inserters:
+            ins.insert(dem.particles, dt_f)
+        its = cm.step(dt_f)
+        ps = dem.particles
+        alive = ps.alive[: ps.n]
+        v = ps.v[: ps.n][alive]
+        row = recorder.record(cm.fluid.t if not fl.params.steady else dem.t)
+        row.update({"t": dem.t, "particles": int(alive.sum()),
+                    "vx_mean": float(v[:, 0].mean()) if len(v) else 0.0,
+                    "vy_mean": float(v[:, 1].mean()) if len(v) else 0.0,
+                    "vz_mean": float(v[:, 2].mean()) if len(v) else 0.0,
+                    "v_max": float(np.linalg.norm(v, axis=1).max()) if len(v) else 0.0,
+                    "momentum_balance": cm.momentum_balance()})
+        history.append(row)
+        if out_every and n % out_every == 0:
+            write(dem.t)
+        now = time.perf_counter()
+        if now - last >= sc.scene.progress_interval or n == n_steps:
+            el = now - wall0
+            say(f"[vansdem] step {n}/{n_steps} t = {dem.t:.5g}: {its} Newton its, "
+                f"{row['particles']} particles, mean v_z {row['vz_mean']:.4g} m/s"
+                f" | elapsed {el:.0f} s, ETA {el / n * (n_steps - n):.0f} s")
+            sys.stdout.flush()
+            last = now
+    if not out_every or n_steps % out_every:
+        write(dem.t)
+    fields.close()
+    hist_path = os.path.join(out, "history.csv")
+    if comm.rank == 0 and history:
+        buf = _io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=list(history[-1]))
+        w.writeheader()
+        for r in history:
+            w.writerow({k: f"{r.get(k, float('nan')):.12g}" for k in history[-1]})
+        write_atomic(hist_path, buf.getvalue())
+    summary.update(cm.summary())
+    summary.update({k: v for k, v in history[-1].items() if k != "t"} if history else {})
+    summary.update({"steps": n_steps, "end_time": dem.t, "sub_steps": N, "dt_particles": dt_p,
+                    "inserted": sum(i.inserted for i in inserters),
+                    "insertion_missed": sum(i.missed for i in inserters),
+                    "wall_total_s": time.perf_counter() - wall0,
+                    "fields": os.path.abspath(fields.filename), "particles_dir": os.path.abspath(pdir),
+                    "history": os.path.abspath(hist_path)})
+    if comm.rank == 0:
+        write_json_atomic(os.path.join(out, "summary.json"), summary)
+    return summary
