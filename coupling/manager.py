@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import ufl
 
 import fem_fluid
 from dem.solver import External
@@ -46,7 +47,11 @@ class CouplingConfig:
     time-step limit allows).  ``frozen_particles``: particles held in place (fixed beds); they
     still feel, and in two-way pass on, the fluid forces.  ``relaxation_limit``: the largest
     dt_f β_cell/(ρ α_f) allowed for the explicit momentum source (above about 2 the exchange
-    oscillates); ``alpha_min``: lower bound of α_f."""
+    oscillates); ``alpha_min``: lower bound of α_f.  ``drag``: how the fluid sees the particle
+    drag: ``explicit`` (the source holds the forces the particles felt: ∫S = -ΣF to round-off,
+    stable for dt_f below the relaxation limit) or ``implicit`` (S = Σ w β (v_p - u)/V_c with
+    the fluid's new u: no step limit; the exchange balances to O(dt_f), exactly in a steady
+    state; the particles still see u at their centres)."""
 
     mode: str = "two-way"
     forces: tuple = ("drag:di-felice", "pressure-gradient")
@@ -57,6 +62,7 @@ class CouplingConfig:
     sub_steps: int = 0
     frozen_particles: bool = False
     relaxation_limit: float = 1.0
+    drag: str = "explicit"
 
     def __post_init__(self):
         _req(self.mode in MODES, "mode", self.mode, f"one of {list(MODES)}")
@@ -65,6 +71,8 @@ class CouplingConfig:
         _req(0 < self.alpha_min < 1, "alpha_min", self.alpha_min, "must be in (0, 1)")
         _req(self.sub_steps >= 0, "sub_steps", self.sub_steps, "must be >= 0 (0: automatic)")
         _req(self.relaxation_limit > 0, "relaxation_limit", self.relaxation_limit, "must be > 0")
+        _req(self.drag in ("explicit", "implicit"), "drag", self.drag,
+             "'explicit' or 'implicit'")
         known = F_.names()
         drags = [f for f in self.forces if f.startswith("drag:")]
         for f in self.forces:
@@ -133,10 +141,17 @@ class CouplingManager:
         self.vf = VoidFraction(msh, self.loc, config.void_fraction, config.alpha_min,
                                config.points_per_axis, config.smoothing_length)
         t0 = time.perf_counter()
+        self.implicit = self.two_way and config.drag == "implicit"
+        source = None
+        if self.two_way:
+            vf = self.vf
+            source = (lambda u: vf.source + vf.KU - vf.K * u) if self.implicit else vf.source
         self.fluid = fem_fluid.FluidSolver(
             msh, facet_tags, facet_names, params, boundaries,
-            alpha=self.vf.alpha if self.two_way else None,
-            source=self.vf.source if self.two_way else None)
+            alpha=self.vf.alpha if self.two_way else None, source=source)
+        if self.implicit:  # the drag the fluid felt, for the momentum balance
+            u = ufl.split(self.fluid.w)[0]
+            self._drag_forms = [dx.form((vf.KU[i] - vf.K * u[i]) * ufl.dx) for i in range(3)]
         self.setup_s = time.perf_counter() - t0
         self.flags = config.flags(params.model)
         self.rho, self.mu = params.density, params.viscosity
@@ -194,6 +209,12 @@ class CouplingManager:
         else:
             buf[mine, 9] = 1.0
         buf[mine, 10] = 1.0
+        if self.implicit:  # drag with the cell-mean velocity the fluid's implicit drag uses
+            vf = self.vf
+            um = self.fields.cell_means(self.loc.n_owned, vf.volume)
+            for k in range(3):
+                buf[:, k] = np.bincount(vf.rows, weights=vf.weights * um[vf.cells, k],
+                                        minlength=n)
         buf = self._allsum(buf)
         inside = buf[:, 10] > 0.5
         buf[~inside, 9] = 1.0  # no fluid there: its forces are zeroed after evaluation
@@ -282,14 +303,24 @@ class CouplingManager:
             t5 = time.perf_counter()
             T.void_fraction += t5 - t4
             f_p = to_fluid + beta[:, None] * (u - ps.v[:m])  # force of the fluid on each particle
-            self.vf.update_source(f_p)
             self.last_force_sum = f_p[ps.alive[:m]].sum(axis=0)
-            self.last_source_integral = self.vf.source_integral()
-            self._check_relaxation(beta, dt_f)
+            if self.implicit:
+                self.vf.update_source(to_fluid)
+                self.vf.update_drag(beta, ps.v[:m])
+            else:
+                self.vf.update_source(f_p)
+                self.last_source_integral = self.vf.source_integral()
+                self._check_relaxation(beta, dt_f)
             T.source += time.perf_counter() - t5
         t6 = time.perf_counter()
         its = 0 if self.fluid.params.steady else self.fluid.step(dt_f)
         T.fluid += time.perf_counter() - t6
+        if self.implicit:
+            t7 = time.perf_counter()
+            drag = np.array([self.comm.allreduce(dx.dolfinx.fem.assemble_scalar(f), op=dx.MPI.SUM)
+                             for f in self._drag_forms])
+            self.last_source_integral = self.vf.source_integral() + drag
+            T.source += time.perf_counter() - t7
         self.steps += 1
         return its
 
@@ -311,7 +342,8 @@ class CouplingManager:
                 f"fluid.dt = {dt_f:.4g} s: the particle drag relaxes the fluid in "
                 f"{dt_f / worst:.3g} s in the most loaded cell (dt_f β/(ρ α V) = {worst:.3g} > "
                 f"coupling.relaxation_limit = {self.config.relaxation_limit}); the explicit "
-                "momentum source would oscillate: use a smaller fluid.dt")
+                "momentum source would oscillate: use a smaller fluid.dt, or coupling.drag = "
+                "'implicit'")
 
     # --- diagnostics --------------------------------------------------------------------------------
     def momentum_balance(self) -> float:

@@ -54,6 +54,9 @@ class VoidFraction:
         Ds = dx.functionspace(msh, dx.element("DG", msh, 0, shape=(3,)))
         self.source = fem.Function(Ds, name="particle_source")
         self._sdof = dx.cell_dofs(Ds)[: locator.n_owned, 0]
+        # implicit drag: S_drag = KU - K u with K = Σ w β / V_c, KU = Σ w β v / V_c per cell
+        self.K = fem.Function(D0, name="drag_coefficient")
+        self.KU = fem.Function(Ds, name="drag_particle_momentum")
         if method == "sample-points":
             if points_per_axis < 2:
                 raise CouplingError(f"coupling.points_per_axis = {points_per_axis}: at least 2")
@@ -149,6 +152,21 @@ class VoidFraction:
         a[:] = 0.0
         a[self._sdof] = S
         self.source.x.scatter_forward()
+
+    def update_drag(self, beta, v) -> None:
+        """K and KU of the implicit drag from the particles' β (n,) and velocities v (n, 3)."""
+        n_own = self.loc.n_owned
+        wb = self.weights * beta[self.rows]
+        K = np.bincount(self.cells, weights=wb, minlength=n_own).astype(np.float64) / self.volume
+        self.K.x.array[:] = 0.0
+        self.K.x.array[self._dof] = K
+        self.K.x.scatter_forward()
+        a = self.KU.x.array.reshape(-1, 3)
+        a[:] = 0.0
+        for k in range(3):
+            a[self._sdof, k] = np.bincount(self.cells, weights=wb * v[self.rows, k],
+                                           minlength=n_own) / self.volume
+        self.KU.x.scatter_forward()
 
     def source_integral(self) -> np.ndarray:
         """∫ S dx over the whole mesh (collective), for the momentum balance."""

@@ -101,7 +101,9 @@ class FluidSolver:
         boundaries: tag name -> boundary spec (every facet tag needs one).
         alpha: void fraction: None (α ≡ 1, plain Navier-Stokes: no void-fraction term is built),
             a Function (P1 or DG0; the caller updates it before each step), or a UFL expression.
-        source: momentum source S (N/m³): None, a vector Function, or a UFL vector expression.
+        source: momentum source S (N/m³): None, a vector Function, a UFL vector expression, or
+            a callable ``source(u)`` of the unknown velocity returning one (a source linear in
+            u, such as a drag treated implicitly, enters the Newton Jacobian).
         eddy_viscosity: μ_t (Pa s) added to the viscosity, e.g. :attr:`turbulence.KEpsilon.mu_t`
             (a Function the caller updates between steps); None builds the laminar forms.
     """
@@ -159,6 +161,8 @@ class FluidSolver:
         self._alpha_hist = None
         u, p = ufl.split(self.w)
         v, q = ufl.TestFunctions(W)
+        if callable(source) and not isinstance(source, ufl.core.expr.Expr):
+            source = source(u)
         u_n, _ = ufl.split(self.w_n)
         u_nm1, _ = ufl.split(self.w_nm1)
         u_k, _ = ufl.split(self.w_k)

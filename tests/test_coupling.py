@@ -172,7 +172,7 @@ def test_parallel_two_way_settling_matches_the_serial_run(comm):
 
 
 # --- a fixed bed ---------------------------------------------------------------------------------------
-def _bed(comm, method, velocities, steps=25):
+def _bed(comm, method, velocities, steps=25, drag="explicit", dt=2e-4):
     """A bed of frozen 0.5 mm spheres on a lattice (ε = 0.5) filling a 1 cm square column from
     z = 1 to 3 cm; plug flow (slip side walls) at superficial velocity U from below; Δp/L between
     two points 4 mm inside the bed (a 1 cm bed, 2.5 mm inside, is still within the smeared bed
@@ -191,11 +191,12 @@ def _bed(comm, method, velocities, steps=25):
     dem = DEMSolver(ps, _materials(), pair_contacts=False)
     out = []
     for U in velocities:
-        params = FluidParams(density=1000.0, viscosity=1e-3, dt=2e-4, scheme="bdf1")
+        params = FluidParams(density=1000.0, viscosity=1e-3, dt=dt, scheme="bdf1")
         bnd = {"zmin": VelocityInlet(velocity=U), "zmax": Outlet(),
                **{k: Slip() for k in ("xmin", "xmax", "ymin", "ymax")}}
         cfg = CouplingConfig(mode="two-way", forces=("drag:gidaspow", "pressure-gradient"),
-                             void_fraction=method, frozen_particles=True, smoothing_length=2 * d)
+                             void_fraction=method, frozen_particles=True, smoothing_length=2 * d,
+                             drag=drag)
         cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params, bnd, dem, cfg)
         probe = PointProbe(tm.mesh, [[W / 2, W / 2, 0.014], [W / 2, W / 2, 0.026]])
         for _ in range(steps):
@@ -215,6 +216,16 @@ def test_fixed_bed_pressure_drop_is_ergun(comm, method, tol):
     for err, balance in _bed(comm, method, (1e-3, 5e-2)):
         assert abs(err) < tol
         assert balance < 1e-10
+
+
+def test_implicit_drag_takes_ten_times_the_explicit_limit(comm):
+    """dt_f = 2 ms, 5-10x beyond the explicit source's limit: stable, Ergun within 3 % (the
+    particles see the cell-mean velocity here; measured -0.2 %, -0.4 %), and as the flow
+    settles the fluid's drag approaches the particles' (the imbalance is the step-to-step change
+    of u: 1.8e-5 after 8 steps, 2.7e-6 after 16)."""
+    for err, balance in _bed(comm, "smoothed", (1e-3, 5e-2), steps=16, drag="implicit", dt=2e-3):
+        assert abs(err) < 0.03
+        assert balance < 1e-5
 
 
 def test_an_explicit_source_refuses_a_fluid_step_beyond_the_drag_relaxation(comm):
