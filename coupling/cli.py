@@ -1,6 +1,6 @@
 """``vansdem``: the command line.
 
-    vansdem run SCENE.toml [-o OUTPUT_DIR]
+    vansdem run SCENE.toml [-o OUTPUT_DIR] [--restart OUTPUT_DIR/checkpoint]
     vansdem mesh GENERATOR [--PARAMETER VALUE ...] -o FILE.msh   (vansdem mesh fpp --help)
 
 Bad input exits with code 2 and one line naming the key, the value and what is allowed.
@@ -26,7 +26,7 @@ def _run(args) -> int:
     comm = dx.MPI.COMM_WORLD
     try:
         sc = load_scene(args.scene)
-        summary = run_scene(sc, output_dir=args.output, comm=comm)
+        summary = run_scene(sc, output_dir=args.output, comm=comm, restart=args.restart)
     except (CouplingError, MeshError, DEMError) as e:
         if comm.rank == 0:
             print(f"vansdem: scene error: {e}", file=sys.stderr)
@@ -87,6 +87,8 @@ def main(argv=None) -> int:
     r = sub.add_parser("run", help="run a scene file")
     r.add_argument("scene")
     r.add_argument("-o", "--output", default=None, help="output directory (default results/NAME)")
+    r.add_argument("--restart", default=None, metavar="DIR",
+                   help="continue from the checkpoint in DIR (e.g. OUTPUT/checkpoint)")
     r.set_defaults(fn=_run)
     _mesh_parsers(sub)
     args = ap.parse_args(argv)

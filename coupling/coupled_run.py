@@ -20,6 +20,7 @@ from fem_fluid import _dolfinx as dx
 from fem_fluid.io import FieldOutput, write_atomic, write_json_atomic
 from meshes import generators
 
+from . import checkpoint
 from .manager import CouplingManager
 from .scene import Scene, SceneError
 
@@ -88,7 +89,29 @@ def build_dem(sc: Scene, tm, comm) -> tuple[DEMSolver, list]:
     return dem, inserters
 
 
-def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wall0: float) -> dict:
+def _write_history(path: str, history: list, comm) -> None:
+    if comm.rank == 0 and history:
+        buf = _io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=list(history[-1]))
+        w.writeheader()
+        for r in history:
+            w.writerow({k: f"{r.get(k, float('nan')):.12g}" for k in history[-1]})
+        write_atomic(path, buf.getvalue())
+
+
+def _read_history(path: str, t_max: float, comm) -> list:
+    rows = None
+    if comm.rank == 0:
+        rows = []
+        if os.path.exists(path):
+            with open(path) as f:
+                rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+            rows = [r for r in rows if r["t"] <= t_max * (1 + 1e-12)]
+    return comm.bcast(rows, root=0)
+
+
+def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wall0: float,
+                restart: str | None = None) -> dict:
     fl = sc.fluid
     dem, inserters = build_dem(sc, tm, comm)
     cfg = sc.coupling
@@ -119,11 +142,22 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
             write_vtk(os.path.join(pdir, f"particles_{frame:05d}.vtk"), dem.particles)
         frame += 1
 
-    history = []
-    cm.initialise()
-    write(0.0)
+    hist_path = os.path.join(out, "history.csv")
+    ck_dir = os.path.join(out, "checkpoint")
+    ck_every = (max(1, int(round(sc.scene.checkpoint_interval / dt_f)))
+                if sc.scene.checkpoint_interval > 0 else 0)
+    first = 1
+    if restart:
+        man = checkpoint.load(restart, cm, inserters)
+        first, frame = man["step"] + 1, man["frame"]
+        history = _read_history(os.path.join(restart, "history.csv"), man["t"], comm)
+        say(f"[vansdem] restarted from {restart} at step {man['step']} (t = {man['t']:.6g})")
+    else:
+        history = []
+        cm.initialise()
+        write(0.0)
     last = time.perf_counter()
-    for n in range(1, n_steps + 1):
+    for n in range(first, n_steps + 1):
         for ins in inserters:
             ins.insert(dem.particles, dt_f)
         its = cm.step(dt_f)
@@ -140,6 +174,9 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         history.append(row)
         if out_every and n % out_every == 0:
             write(dem.t)
+        if ck_every and n % ck_every == 0:
+            _write_history(os.path.join(ck_dir, "history.csv"), history, comm)
+            checkpoint.save(ck_dir, cm, inserters, n, extra={"frame": frame})
         now = time.perf_counter()
         if now - last >= sc.scene.progress_interval or n == n_steps:
             el = now - wall0
@@ -151,14 +188,7 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     if not out_every or n_steps % out_every:
         write(dem.t)
     fields.close()
-    hist_path = os.path.join(out, "history.csv")
-    if comm.rank == 0 and history:
-        buf = _io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=list(history[-1]))
-        w.writeheader()
-        for r in history:
-            w.writerow({k: f"{r.get(k, float('nan')):.12g}" for k in history[-1]})
-        write_atomic(hist_path, buf.getvalue())
+    _write_history(hist_path, history, comm)
     summary.update(cm.summary())
     summary.update({k: v for k, v in history[-1].items() if k != "t"} if history else {})
     summary.update({"steps": n_steps, "end_time": dem.t, "sub_steps": N, "dt_particles": dt_p,

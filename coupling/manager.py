@@ -345,6 +345,30 @@ class CouplingManager:
                 "momentum source would oscillate: use a smaller fluid.dt, or coupling.drag = "
                 "'implicit'")
 
+    # --- checkpoint ---------------------------------------------------------------------------------
+    def state(self) -> dict:
+        """The manager's own evolving state on this rank (the fluid and DEM have theirs)."""
+        t = self.times.as_dict()
+        return {"cell_by_gid": self._cell_by_gid.copy(),
+                "counters": np.array([self.steps, self.outside, self.vf.bound_hits,
+                                      self.loc.searches]),
+                "times": np.array([t[k] for k in t])}
+
+    def restore(self, d: dict) -> None:
+        """After the DEM and fluid are restored: counters, cells, and α_f from the particles
+        (the same positions give the same α_f; its time history came with the fluid)."""
+        self._cell_by_gid = d["cell_by_gid"].copy()
+        if self.two_way:
+            ps = self.dem.particles
+            cells = self._cell_by_gid[ps.gid[: ps.n]]
+            self.vf.distribute(ps.x[: ps.n], ps.radius[: ps.n], cells)
+            self.vf.update_alpha(ps.radius[: ps.n])
+        self.steps, self.outside, self.vf.bound_hits, self.loc.searches = \
+            (int(v) for v in d["counters"])
+        for k, v in zip(self.times.as_dict(), d["times"]):
+            setattr(self.times, k, float(v))
+        self._located = True
+
     # --- diagnostics --------------------------------------------------------------------------------
     def momentum_balance(self) -> float:
         """|∫S dx + Σ F| / |Σ F| of the last step (0 when there is no force)."""

@@ -22,7 +22,7 @@ from meshes import generators
 from meshes.load import from_msh
 
 from .postprocess import strouhal
-from .scene import Scene, check_tags
+from .scene import Scene, SceneError, check_tags
 
 
 def build_mesh(sc: Scene, comm):
@@ -74,8 +74,10 @@ class _Recorder:
         write_atomic(path, buf.getvalue())
 
 
-def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print) -> dict:
-    """Run ``sc``; returns the summary (also written to ``<output_dir>/summary.json``)."""
+def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
+              restart: str | None = None) -> dict:
+    """Run ``sc``; returns the summary (also written to ``<output_dir>/summary.json``).
+    ``restart``: a checkpoint directory of an earlier run of the same (coupled) scene."""
     comm = comm or dx.MPI.COMM_WORLD
     out = output_dir or sc.output_dir
     say = log if comm.rank == 0 else (lambda *a, **k: None)
@@ -92,13 +94,16 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print) ->
         f"{comm.size} rank(s), DOLFINx {dx.dolfinx.__version__}")
 
     fl = sc.fluid
+    if restart and sc.particles is None:
+        raise SceneError(f"--restart {restart}: only coupled scenes write checkpoints")
     if sc.particles is not None:
         from .coupled_run import run_coupled
 
         summary = {"scene": sc.scene.name, "scene_file": os.path.abspath(sc.path),
                    "dolfinx": dx.dolfinx.__version__, "ranks": comm.size,
                    "cells": tm.num_cells(), "element": fl.params.element, "wall_mesh_s": t_mesh}
-        return run_coupled(sc, tm, out, comm, say, _Recorder(sc, None, tm, comm), summary, wall0)
+        return run_coupled(sc, tm, out, comm, say, _Recorder(sc, None, tm, comm), summary, wall0,
+                           restart=restart)
     solver = fem_fluid.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, fl.params, fl.boundaries)
     say(f"[vansdem] fluid: {fl.params.element}, {solver.num_dofs} dofs, solver preset "
         f"'{solver.preset}', set-up {solver.setup_s:.1f} s")

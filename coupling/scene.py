@@ -34,13 +34,14 @@ class SceneError(CouplingError):
 # --- sections that exist only in scenes -----------------------------------------------------------
 @dataclass(frozen=True)
 class SceneSection:
-    """``[scene]``: name, run length and output."""
+    """``[scene]``: name, run length, output and (coupled scenes) checkpoints."""
 
     name: str = "scene"
     output_dir: str = ""
     end_time: float = 0.0
     output_interval: float = 0.0
     progress_interval: float = 5.0
+    checkpoint_interval: float = 0.0
 
     def __post_init__(self):
         _req(self.name.replace("_", "").replace("-", "").isalnum(), "name", self.name,
@@ -51,6 +52,8 @@ class SceneSection:
              "must be >= 0 (s of simulated time; 0 writes only the final state)")
         _req(self.progress_interval > 0, "progress_interval", self.progress_interval,
              "must be > 0 (s of wall time between progress lines)")
+        _req(self.checkpoint_interval >= 0, "checkpoint_interval", self.checkpoint_interval,
+             "must be >= 0 (s of simulated time between checkpoints; 0: none; coupled scenes)")
 
 
 @dataclass(frozen=True)

@@ -456,6 +456,41 @@ class FluidSolver:
         return its
 
     # --- state ------------------------------------------------------------------------------------
+    def state(self) -> dict:
+        """This rank's part of everything that evolves (restore on the same mesh, partition and
+        rank count): the solution and its time history, time, step counters, α history, k-ε."""
+        d = {"w": self.w.x.array.copy(), "w_n": self.w_n.x.array.copy(),
+             "w_nm1": self.w_nm1.x.array.copy(),
+             "scalars": np.array([self.t, self._dt_prev or 0.0, self._steps])}
+        for i, h in enumerate(self._alpha_hist or ()):
+            d[f"alpha_hist{i}"] = h.x.array.copy()
+        ke = self.turbulence
+        if ke is not None:
+            for name in ("k", "eps", "k_n", "eps_n", "mu_t"):
+                d[f"ke_{name}"] = getattr(ke, name).x.array.copy()
+            d["ke_ever"] = ke._ever.copy()
+            if ke.u_tau is not None:  # the wall-function traction of the next flow solve
+                d["ke_u_tau"] = ke.u_tau.x.array.copy()
+        return d
+
+    def restore(self, d: dict) -> None:
+        if len(d["w"]) != len(self.w.x.array):
+            raise FluidError(f"checkpoint: {len(d['w'])} local dofs, this solver has "
+                             f"{len(self.w.x.array)} (another mesh, element or rank count)")
+        for k in ("w", "w_n", "w_nm1"):
+            getattr(self, k).x.array[:] = d[k]
+        t, dt_prev, steps = d["scalars"].tolist()
+        self.t, self._dt_prev, self._steps = t, (dt_prev or None), int(steps)
+        for i, h in enumerate(self._alpha_hist or ()):
+            h.x.array[:] = d[f"alpha_hist{i}"]
+        ke = self.turbulence
+        if ke is not None:
+            for name in ("k", "eps", "k_n", "eps_n", "mu_t"):
+                getattr(ke, name).x.array[:] = d[f"ke_{name}"]
+            ke._ever[:] = d["ke_ever"]
+            if ke.u_tau is not None:
+                ke.u_tau.x.array[:] = d["ke_u_tau"]
+
     def reset_alpha_history(self) -> None:
         """Take the current α as its own past (∂α/∂t = 0 at the first step): call after setting
         the initial void fraction."""

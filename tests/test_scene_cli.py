@@ -141,3 +141,27 @@ def test_packed_bed_scene_runs_and_matches_ergun(tmp_path):
     assert abs(s["dp"] / 0.012 / ergun - 1) < 0.03
     assert s["momentum_balance"] < 1e-10 and s["particles"] == 15200
     assert os.path.exists(os.path.join(s["particles_dir"], "particles_00000.vtk"))
+
+
+def test_a_coupled_run_restarts_from_its_checkpoint_bitwise(tmp_path):
+    """Run to 10 steps with a checkpoint, continue to 20 from it: the same particle state and
+    history as one run of 20 steps."""
+    text = open(os.path.join(ROOT, "scenes", "settling_sphere.toml")).read()
+    text = text.replace('walls = ["zmin"]\n', "")
+    text = text.replace("positions = [[0.0101, 0.0099, 0.032]]",
+                        "positions = [[0.0101, 0.0099, 0.032], [0.006, 0.012, 0.02]]")
+    short = write(str(tmp_path), text.replace("end_time = 0.1", "end_time = 0.02\n"
+                                              "checkpoint_interval = 0.01"), "short.toml")
+    full = write(str(tmp_path), text.replace("end_time = 0.1", "end_time = 0.04"), "full.toml")
+    a, b = str(tmp_path / "a"), str(tmp_path / "b")
+    assert cli.main(["run", short, "-o", a]) == 0
+    assert json.load(open(os.path.join(a, "checkpoint", "checkpoint.json")))["step"] == 10
+    assert cli.main(["run", full, "-o", a, "--restart", os.path.join(a, "checkpoint")]) == 0
+    assert cli.main(["run", full, "-o", b]) == 0
+    sa, sb = (json.load(open(os.path.join(d, "summary.json"))) for d in (a, b))
+    assert sa["vz_mean"] == sb["vz_mean"] and sa["coupling_steps"] == sb["coupling_steps"] == 20
+    ha, hb = (open(os.path.join(d, "history.csv")).read() for d in (a, b))
+    assert ha == hb
+    last = sorted(os.listdir(os.path.join(b, "particles")))[-1]
+    assert (open(os.path.join(a, "particles", last)).read()
+            == open(os.path.join(b, "particles", last)).read())

@@ -1,0 +1,94 @@
+"""Checkpoints of a coupled run: fluid (one file per rank), DEM, insertion and manager state.
+
+Every file is written under a new, step-numbered name (temporary file + rename); only when all
+ranks are done does rank 0 replace ``checkpoint.json``, the manifest naming the complete set,
+and delete the previous set.  A crash at any moment leaves the last manifest and its files
+intact.  A restart needs the same scene, mesh and number of ranks (the fluid state is per rank).
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import tempfile
+
+import numpy as np
+
+from dem.io import load_checkpoint, save_checkpoint
+from fem_fluid.io import write_json_atomic
+
+from .errors import CouplingError
+
+MANIFEST = "checkpoint.json"
+
+
+def _savez_atomic(path: str, arrays: dict) -> None:
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".tmp-", suffix=".npz")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save(directory: str, cm, inserters, step: int, extra: dict | None = None) -> None:
+    """Write the state after fluid step ``step`` (collective)."""
+    comm = cm.comm
+    if comm.rank == 0:
+        os.makedirs(directory, exist_ok=True)
+    comm.barrier()
+    fluid = cm.fluid.state()
+    mgr = cm.state()
+    _savez_atomic(os.path.join(directory, f"fluid_s{step:08d}_r{comm.rank:04d}.npz"),
+                  {**fluid, **{f"mgr_{k}": v for k, v in mgr.items()}})
+    if comm.rank == 0:
+        save_checkpoint(os.path.join(directory, f"dem_s{step:08d}.npz"), cm.dem)
+    comm.barrier()
+    if comm.rank == 0:
+        old = _read(directory)
+        write_json_atomic(os.path.join(directory, MANIFEST),
+                          {"step": step, "ranks": comm.size, "t": cm.dem.t,
+                           "inserters": [i.state() for i in inserters], **(extra or {})})
+        if old is not None and old["step"] != step:
+            for f in glob.glob(os.path.join(directory, f"*_s{old['step']:08d}*.npz")):
+                os.unlink(f)
+    comm.barrier()
+
+
+def _read(directory: str) -> dict | None:
+    path = os.path.join(directory, MANIFEST)
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        return json.load(f)
+
+
+def load(directory: str, cm, inserters) -> dict:
+    """Restore the last complete checkpoint in ``directory`` into ``cm`` (and the inserters);
+    returns its manifest (with the step number)."""
+    comm = cm.comm
+    man = _read(directory) if comm.rank == 0 else None
+    man = comm.bcast(man, root=0)
+    if man is None:
+        raise CouplingError(f"restart = {directory!r}: no {MANIFEST} there")
+    if man["ranks"] != comm.size:
+        raise CouplingError(f"restart = {directory!r}: written on {man['ranks']} rank(s), this "
+                            f"run has {comm.size}; restart with the same number")
+    if len(man["inserters"]) != len(inserters):
+        raise CouplingError(f"restart = {directory!r}: {len(man['inserters'])} inserters saved, "
+                            f"the scene has {len(inserters)}")
+    step = man["step"]
+    load_checkpoint(os.path.join(directory, f"dem_s{step:08d}.npz"), cm.dem)
+    with np.load(os.path.join(directory, f"fluid_s{step:08d}_r{comm.rank:04d}.npz")) as d:
+        arrays = {k: d[k] for k in d.files}
+    cm.fluid.restore({k: v for k, v in arrays.items() if not k.startswith("mgr_")})
+    cm.restore({k[4:]: v for k, v in arrays.items() if k.startswith("mgr_")})
+    for ins, st in zip(inserters, man["inserters"]):
+        ins.restore(st)
+    return man
