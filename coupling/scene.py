@@ -196,15 +196,20 @@ class PointsSpec:
 @dataclass(frozen=True)
 class LatticeSpec:
     """``[[particles.lattice]]``: spheres on a simple cubic lattice filling the box
-    [lower, upper]: centres at lower + spacing (i + 1/2) along each axis."""
+    [lower, upper]: centres at lower + spacing (i + 1/2) along each axis, each moved at random
+    by up to ``jitter`` x half the gap (seeded)."""
 
     lower: tuple
     upper: tuple
     spacing: tuple
     diameter: float
     material: str = ""
+    jitter: float = 0.0
+    seed: int = 0
 
     def __post_init__(self):
+        _req(0 <= self.jitter < 1, "jitter", self.jitter,
+             "must be in [0, 1): random offsets up to jitter x half the gap between spheres")
         _req(len(self.lower) == 3 and len(self.upper) == 3
              and all(a < b for a, b in zip(self.lower, self.upper)), "lower/upper",
              [list(self.lower), list(self.upper)], "two corners [x, y, z], lower < upper")
@@ -217,7 +222,12 @@ class LatticeSpec:
 
         axes = [lo + h * (np.arange(int(round((hi - lo) / h))) + 0.5)
                 for lo, hi, h in zip(self.lower, self.upper, self.spacing)]
-        return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        X = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        if self.jitter:  # never overlapping: each centre stays within its own lattice cell
+            gap = np.maximum(np.asarray(self.spacing, float) - self.diameter, 0.0)
+            rng = np.random.default_rng(self.seed)
+            X += rng.uniform(-1, 1, X.shape) * 0.5 * self.jitter * gap
+        return X
 
 
 @dataclass(frozen=True)

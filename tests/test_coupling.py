@@ -245,3 +245,55 @@ def test_an_explicit_source_refuses_a_fluid_step_beyond_the_drag_relaxation(comm
                                             frozen_particles=True))
         for _ in range(3):
             cm.step(params.dt)
+
+
+# --- hard cases ----------------------------------------------------------------------------------------
+def _cloud(comm, n_side, d, rho_p, fluid, U, cfg, steps, dt, box=(0.01, 0.01, 0.03), z0=0.01):
+    """A jittered cloud of n_side³ spheres in a column with inflow U from below."""
+    W, _, H = box
+    tm = generators.load("closed-box", comm, lx=W, ly=box[1], lz=H, level=0)
+    s = W / n_side
+    rng = np.random.default_rng(3)
+    c = s * (np.arange(n_side) + 0.5)
+    X = np.stack(np.meshgrid(c, c, z0 + c), -1).reshape(-1, 3)
+    X += rng.uniform(-1, 1, X.shape) * 0.45 * max(s - d, 0.0)
+    ps = ParticleSet(len(X))
+    ps.add(X, radius=d / 2, density=rho_p)
+    mt = MaterialTable([Material("p", density=rho_p, poisson=0.25, youngs=1e6)],
+                       {("p", "p"): Interaction(0.5, friction=0.1)})
+    dem = DEMSolver(ps, mt, gravity=G, pair_contacts=cfg.mode == "four-way")
+    params = FluidParams(density=fluid[0], viscosity=fluid[1], dt=dt, scheme="bdf1", gravity=G)
+    bnd = {"zmin": VelocityInlet(velocity=U), "zmax": Outlet(),
+           **{k: Slip() for k in ("xmin", "xmax", "ymin", "ymax")}}
+    cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params, bnd, dem, cfg)
+    for _ in range(steps):
+        cm.step(dt)
+    u = cm.fluid.velocity().x.array
+    return cm, ps, u
+
+
+def test_hard_case_seed_particles_in_oil(comm):
+    """The reference study's particles: d = 100 µm SiC (3200 kg/m³) in oil (900 kg/m³,
+    μ = 0.005 Pa s): relaxation time 3.6e-4 s, four-way, 9 % solids (the seed holds 10-15 %),
+    impulsive inflow of 1 m/s, every force on; fluid steps of 1e-4 s with implicit drag.
+    Particles follow the liquid without NaN or blow-up."""
+    cfg = CouplingConfig(mode="four-way", forces=("drag:di-felice", "pressure-gradient",
+                                                  "saffman", "magnus", "rotational-drag"),
+                         drag="implicit", void_fraction="sample-points")
+    cm, ps, u = _cloud(comm, 11, 1e-4, 3200.0, (900.0, 0.005), 1.0, cfg, 10, 1e-4,
+                       box=(0.002, 0.002, 0.006), z0=0.002)
+    v = ps.view("v")[ps.view("alive")]
+    assert np.all(np.isfinite(v)) and np.all(np.isfinite(u))
+    assert np.abs(v).max() < 1.5 * np.abs(u).max() + 0.1
+    assert cm.summary()["particle_steps_outside_mesh"] == 0
+
+
+def test_hard_case_dense_packing_and_particles_larger_than_cells(comm):
+    """α_f pushed to and below its bound: 1.6 mm spheres at 45 % solids in 1.7 mm cells (the
+    centred method puts a whole sphere into one cell, α_p > 1 there).  The bound holds α_f at
+    0.3, is counted, and the flow stays finite."""
+    cfg = CouplingConfig(mode="four-way", forces=("drag:gidaspow", "pressure-gradient"),
+                         drag="implicit", void_fraction="centred", alpha_min=0.3)
+    cm, ps, u = _cloud(comm, 5, 1.6e-3, 2500.0, (1000.0, 1e-3), 0.01, cfg, 5, 1e-3)
+    assert cm.vf.bound_hits > 0 and cm.vf.alpha.x.array.min() >= 0.3
+    assert np.all(np.isfinite(u)) and np.all(np.isfinite(ps.view("v")))
