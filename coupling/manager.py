@@ -160,6 +160,7 @@ class CouplingManager:
                                   bool(self.flags[F_.SAFFMAN] or self.flags[F_.MAGNUS]
                                        or self.flags[F_.TORQUE]))
         self._cell_by_gid = np.full(0, -1, dtype=np.int64)
+        self._n_located = -1
         self.times = StepTimes()
         self.steps = 0
         self.outside = 0  # particle-steps with the centre outside the mesh
@@ -182,6 +183,7 @@ class CouplingManager:
         cells[~ps.alive[:n]] = -1
         cells = self.loc.claim(cells)
         self._cell_by_gid[gid] = cells
+        self._n_located = n
         return cells
 
     def _allsum(self, a: np.ndarray) -> np.ndarray:
@@ -255,6 +257,14 @@ class CouplingManager:
         ps = self.dem.particles
         T = self.times
         t0 = time.perf_counter()
+        if ps.next_gid > len(self._cell_by_gid) or ps.n != self._n_located:  # inserted ones
+            cells = self._locate()
+            if self.two_way:
+                self.vf.distribute(ps.x[: ps.n], ps.radius[: ps.n], cells)
+                self.vf.update_alpha(ps.radius[: ps.n])
+            now = time.perf_counter()
+            T.locate += now - t0
+            t0 = now
         cells = self._cell_by_gid[ps.gid[: ps.n]]
         self.fields.update()
         u, gp, cu, eps, inside = self._sample(cells)

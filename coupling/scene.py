@@ -473,6 +473,13 @@ def load_scene(path: str) -> Scene:
 def check(sc: Scene) -> None:
     """Combinations that the sections cannot check alone."""
     steady = sc.fluid.params.steady
+    if sc.particles is not None:  # coupled: the particles run in time (a steady fluid is held)
+        if sc.scene.end_time <= 0:
+            raise SceneError("scene.end_time: a coupled scene needs end_time > 0")
+        if sc.fluid.params.dt > sc.scene.end_time:
+            raise SceneError(f"fluid.dt = {sc.fluid.params.dt}: larger than scene.end_time = "
+                             f"{sc.scene.end_time} (the coupling step)")
+        return
     if steady and sc.scene.end_time > 0:
         raise SceneError(f"scene.end_time = {sc.scene.end_time}: a steady scene "
                          "(fluid.steady = true) has no end time; remove it or set steady = false")

@@ -165,3 +165,61 @@ def test_a_coupled_run_restarts_from_its_checkpoint_bitwise(tmp_path):
     last = sorted(os.listdir(os.path.join(b, "particles")))[-1]
     assert (open(os.path.join(a, "particles", last)).read()
             == open(os.path.join(b, "particles", last)).read())
+
+
+def test_particles_inserted_at_the_inlet_leave_through_the_outlet(tmp_path):
+    """One-way, plug flow of 20 cm/s up a 2 cm column; neutrally buoyant spheres (buoyancy from
+    the hydrostatic ∇p) born at 2000/s near the inlet ride the flow and are removed behind the
+    outlet plane after about 0.09 s: every particle is either alive or counted as removed."""
+    text = f"""
+[scene]
+name = "through"
+end_time = 0.2
+[mesh]
+generator = "closed-box"
+[mesh.params]
+lx = 0.01
+ly = 0.01
+lz = 0.02
+[fluid]
+density = 1000.0
+viscosity = 1.0e-3
+dt = 0.01
+scheme = "bdf1"
+gravity = [0.0, 0.0, -9.81]
+[fluid.boundaries]
+zmin = {{ type = "velocity-inlet", velocity = 0.2 }}
+zmax = {{ type = "outlet" }}
+xmin = {{ type = "slip" }}
+xmax = {{ type = "slip" }}
+ymin = {{ type = "slip" }}
+ymax = {{ type = "slip" }}
+[particles]
+gravity = [0.0, 0.0, -9.81]
+outlets = ["zmax"]
+[particles.materials.bead]
+density = 1000.0
+poisson = 0.25
+youngs = 1.0e4
+[[particles.interactions]]
+pair = ["bead", "bead"]
+restitution = 0.5
+[[particles.insert]]
+rate = 2000.0
+velocity = [0.0, 0.0, 0.2]
+lower = [0.002, 0.002, 0.001]
+upper = [0.008, 0.008, 0.003]
+size = {{ kind = "constant", d = 2.0e-4 }}
+seed = 4
+[coupling]
+mode = "one-way"
+forces = ["drag:schiller-naumann", "pressure-gradient"]
+"""
+    path = write(str(tmp_path), text, "through.toml")
+    out = str(tmp_path / "through")
+    assert cli.main(["run", path, "-o", out]) == 0
+    s = json.load(open(os.path.join(out, "summary.json")))
+    assert s["inserted"] == pytest.approx(2000 * 0.2, abs=1) and s["insertion_missed"] == 0
+    assert s["particles_removed"] > 0.2 * s["inserted"]
+    assert s["particles"] + s["particles_removed"] == s["inserted"]
+    assert s["vz_mean"] == pytest.approx(0.2, rel=0.01)  # neutrally buoyant: with the liquid
