@@ -66,6 +66,9 @@ def build_dem(sc: Scene, tm, comm) -> tuple[DEMSolver, list]:
             walls.triangles(V, F, material=wm, tag=name)
         for name in P.outlets:
             outlets.append(_outlet_plane(name, *tri[name], centre))
+    for pl in P.planes:
+        walls.plane(pl["point"], pl["normal"], material=index[P.wall_material] if P.wall_material
+                    else 0, tag="plane")
     ps = ParticleSet()
     for spec in P.points:
         m = index[spec.material] if spec.material else 0

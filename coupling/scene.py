@@ -258,13 +258,16 @@ class InsertSpec:
 @dataclass(frozen=True)
 class ParticlesSection:
     """``[particles]``: materials, interactions, initial particles and insertion, DEM walls (the
-    mesh boundary tags the particles collide with), outlets (tags of plane boundaries behind
-    which particles are removed), the DEM step (``dt``, or as a fraction of the Rayleigh time)."""
+    mesh boundary tags the particles collide with, and ``planes``: walls only the particles see,
+    such as a distributor plate, ``{point = [..], normal = [..]}`` with the normal towards the
+    particles), outlets (tags of plane boundaries behind which particles are removed), the DEM
+    step (``dt``, or as a fraction of the Rayleigh time)."""
 
     materials: dict
     interactions: tuple
     wall_material: str = ""
     walls: tuple = ()
+    planes: tuple = ()
     outlets: tuple = ()
     points: tuple = ()
     lattice: tuple = ()
@@ -435,6 +438,11 @@ def _particles(t: dict) -> ParticlesSection:
     _req(not p.wall_material or p.wall_material in names, "particles.wall_material",
          p.wall_material, f"one of {sorted(names)}")
     _req(len(p.gravity) == 3, "particles.gravity", list(p.gravity), "three numbers (m/s^2)")
+    for i, pl in enumerate(p.planes):
+        _req(isinstance(pl, dict) and set(pl) == {"point", "normal"}
+             and all(isinstance(pl[k], list) and len(pl[k]) == 3 for k in pl)
+             and any(pl["normal"]), f"particles.planes[{i}]", pl,
+             "{point = [x, y, z], normal = [nx, ny, nz]} with a non-zero normal")
     _req(p.dt >= 0, "particles.dt", p.dt, "must be >= 0 (s; 0: from rayleigh_fraction)")
     return p
 
