@@ -30,6 +30,7 @@ bench: setup
 	$(PY) benchmarks/dem_peer.py
 	$(PY) benchmarks/turbulence_channel.py
 	$(PY) benchmarks/turbulence_bfs.py
+	$(PY) benchmarks/coupled_cost.py
 
 bench-quick: setup
 	$(PY) benchmarks/fluid_dfg.py --quick

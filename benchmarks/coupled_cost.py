@@ -1,6 +1,6 @@
 """Where a coupled CFD-DEM step spends its time, for 1e3-1e5 particles.
 
-A 2 cm cube of liquid (closed, no-slip, 8.4k tetrahedra at level 1) holds N glass spheres at a
+A 2 cm cube of liquid (closed, no-slip, 7.5k tetrahedra at level 1) holds N glass spheres at a
 10 % volume fraction (diameter from N), jittered on a lattice; four-way coupling with Di Felice
 drag and the pressure-gradient force, smoothed void fraction, implicit drag; 20 DEM sub-steps per
 fluid step.  After one warm-up step (JIT, first neighbour list) five fluid steps are timed by the
@@ -8,6 +8,7 @@ CouplingManager's own split: locate, fields, forces, DEM, void fraction, source,
 coupling work is everything but the DEM and the fluid solve.
 
     /usr/bin/python3 benchmarks/coupled_cost.py            # writes results/coupled_cost.{csv,png}
+    /usr/bin/python3 benchmarks/coupled_cost.py --plot-only   # redraws the PNG from the CSV
 """
 
 from __future__ import annotations
@@ -74,30 +75,41 @@ def run(n_target: int, steps: int = 5) -> dict:
     return row
 
 
+def plot(rows: list[dict], out: str) -> None:
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    x = np.arange(len(rows))
+    bottom = np.zeros(len(rows))
+    for p in PARTS:
+        frac = np.array([float(r[f"{p}_s"]) / float(r["wall_per_step_s"]) for r in rows])
+        ax.bar(x, frac, bottom=bottom, label=p)
+        bottom += frac
+    ax.set_xticks(x, [f"{int(r['particles'])}\n{float(r['particle_steps_per_s']):.3g} p-steps/s"
+                      for r in rows])
+    ax.set_ylabel("fraction of a coupled step")
+    ax.set_title(f"coupled step split (20 DEM sub-steps, {int(rows[0]['cells'])} tets, 1 rank)")
+    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1, 0.5))
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "coupled_cost.png"), dpi=120)
+
+
 def main() -> None:
+    out = os.path.join(HERE, "results")
+    if "--plot-only" in sys.argv:  # redraw from the committed table
+        import csv
+
+        with open(os.path.join(out, "coupled_cost.csv")) as f:
+            plot(list(csv.DictReader(f)), out)
+        return
     rows = []
     for n in (1000, 10000, 100000):
         r = run(n)
         rows.append(r)
         print(", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}"
                         for k, v in r.items()), flush=True)
-    out = os.path.join(HERE, "results")
     os.makedirs(out, exist_ok=True)
     write_csv(os.path.join(out, "coupled_cost.csv"), rows)
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4))
-    x = np.arange(len(rows))
-    bottom = np.zeros(len(rows))
-    for p in PARTS:
-        frac = np.array([r[f"{p}_s"] / r["wall_per_step_s"] for r in rows])
-        ax.bar(x, frac, bottom=bottom, label=p)
-        bottom += frac
-    ax.set_xticks(x, [f"{r['particles']}\n{r['particle_steps_per_s']:.3g} p-steps/s" for r in rows])
-    ax.set_ylabel("fraction of a coupled step")
-    ax.set_title("coupled step split (20 DEM sub-steps, 8.4k tets, 1 rank)")
-    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1, 0.5))
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "coupled_cost.png"), dpi=120)
+    plot(rows, out)
 
 
 if __name__ == "__main__":
