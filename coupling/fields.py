@@ -23,7 +23,7 @@ class FluidFields:
         D0 = dx.functionspace(msh, dx.element("DG", msh, 0, shape=(3,)))
         self._cell_dofs = dx.cell_dofs(D0)[:, 0]
         self._exprs = []
-        self._mean_form = None
+        self._mean_forms = {}
         self.grad_p = self.curl_u = None
         if grad_p:
             self.grad_p = fem.Function(D0)
@@ -32,16 +32,17 @@ class FluidFields:
             self.curl_u = fem.Function(D0)
             self._exprs.append((self.curl_u, dx.expression(ufl.curl(self.u), D0)))
 
-    def cell_means(self, n_owned: int, volume: np.ndarray) -> np.ndarray:
-        """Mean velocity over each owned cell, (n_owned, 3): the velocity the implicit drag of
-        the fluid uses (∫_c u dx / V_c, exact for any element)."""
-        if self._mean_form is None:
-            D0 = self.grad_p.function_space if self.grad_p is not None else dx.functionspace(
-                self.solver.msh, dx.element("DG", self.solver.msh, 0, shape=(3,)))
-            self._mean_form = dx.form(ufl.inner(self.u, ufl.TestFunction(D0)) * ufl.dx)
-            self._mean_vec = dx.create_vector(self._mean_form)
+    def cell_means(self, n_owned: int, volume: np.ndarray, u=None) -> np.ndarray:
+        """Mean of ``u`` (default: the fluid velocity) over each owned cell, (n_owned, 3): the
+        velocity of the implicit drag (∫_c u dx / V_c, exact for any element)."""
+        u = self.u if u is None else u
+        form = self._mean_forms.get(id(u))
+        if form is None:
+            D0 = dx.functionspace(self.solver.msh, dx.element("DG", self.solver.msh, 0, shape=(3,)))
+            form = self._mean_forms[id(u)] = dx.form(ufl.inner(u, ufl.TestFunction(D0)) * ufl.dx)
+            self._mean_vec = dx.create_vector(form)
             self._mean_dofs = dx.cell_dofs(D0)[:n_owned, 0]
-        b = dx.assemble_vector(self._mean_vec, self._mean_form)
+        b = dx.assemble_vector(self._mean_vec, form)
         return b.array_r.reshape(-1, 3)[self._mean_dofs] / volume[:, None]
 
     def update(self) -> None:

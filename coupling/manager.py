@@ -145,13 +145,16 @@ class CouplingManager:
         source = None
         if self.two_way:
             vf = self.vf
-            source = (lambda u: vf.source + vf.KU - vf.K * u) if self.implicit else vf.source
+            S, K, KU = vf.fluid_terms()
+            source = (lambda u: S + KU - K * u) if self.implicit else S
         self.fluid = fem_fluid.FluidSolver(
             msh, facet_tags, facet_names, params, boundaries,
             alpha=self.vf.alpha if self.two_way else None, source=source)
         if self.implicit:  # the drag the fluid felt, for the momentum balance
             u = ufl.split(self.fluid.w)[0]
-            self._drag_forms = [dx.form((vf.KU[i] - vf.K * u[i]) * ufl.dx) for i in range(3)]
+            self._drag_forms = [dx.form((KU[i] - K * u[i]) * ufl.dx) for i in range(3)]
+            if config.void_fraction == "smoothed":  # particles see the smoothed velocity
+                self._u_smooth = dx.dolfinx.fem.Function(vf.source_s.function_space)
         self.setup_s = time.perf_counter() - t0
         self.flags = config.flags(params.model)
         self.rho, self.mu = params.density, params.viscosity
@@ -213,7 +216,11 @@ class CouplingManager:
         buf[mine, 10] = 1.0
         if self.implicit:  # drag with the cell-mean velocity the fluid's implicit drag uses
             vf = self.vf
-            um = self.fields.cell_means(self.loc.n_owned, vf.volume)
+            if self.config.void_fraction == "smoothed":
+                vf.smooth_vector(self.fields.u, self._u_smooth)
+                um = self.fields.cell_means(self.loc.n_owned, vf.volume, self._u_smooth)
+            else:
+                um = self.fields.cell_means(self.loc.n_owned, vf.volume)
             for k in range(3):
                 buf[:, k] = np.bincount(vf.rows, weights=vf.weights * um[vf.cells, k],
                                         minlength=n)

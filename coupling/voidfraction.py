@@ -11,7 +11,10 @@ Methods (``coupling.void_fraction``):
   cells they lie in, so particles straddling cells and rank boundaries are split correctly.
 * ``smoothed``: the centred α_p, then an L2 projection with diffusion to P1,
   ∫ (φ ψ + L² ∇φ·∇ψ) = ∫ α_p ψ, which conserves ∫α_p (natural boundary conditions) and spreads a
-  particle over about L (Lethe's and CFDEM's smoothing; L ≈ 2 d_p).
+  particle over about L (Lethe's and CFDEM's smoothing; L ≈ 2 d_p).  The momentum exchange goes
+  through the same operator (S, and the implicit drag's K and K·v_p), and with implicit drag the
+  particles see the cell mean of the equally smoothed velocity, so that cell-scale noise of the
+  particle count does not channel the flow.
 α_f is bounded below by ``alpha_min``; each cell-step where the bound binds is counted.
 """
 
@@ -72,6 +75,7 @@ class VoidFraction:
         self.alpha.x.array[:] = 1.0
         self.rows = self.cells = np.zeros(0, dtype=np.int64)
         self.weights = np.zeros(0)
+        self._int_forms = None
 
     # --- distribution -----------------------------------------------------------------------------
     def distribute(self, x, radius, cells) -> None:
@@ -152,6 +156,8 @@ class VoidFraction:
         a[:] = 0.0
         a[self._sdof] = S
         self.source.x.scatter_forward()
+        if self.method == "smoothed":
+            self.smooth_vector(self.source, self.source_s)
 
     def update_drag(self, beta, v) -> None:
         """K and KU of the implicit drag from the particles' β (n,) and velocities v (n, 3)."""
@@ -167,9 +173,24 @@ class VoidFraction:
             a[self._sdof, k] = np.bincount(self.cells, weights=wb * v[self.rows, k],
                                            minlength=n_own) / self.volume
         self.KU.x.scatter_forward()
+        if self.method == "smoothed":
+            self.smooth_scalar(self.K, self.K_s)
+            self.smooth_vector(self.KU, self.KU_s)
+
+    def fluid_terms(self):
+        """(S, K, KU) as the fluid sees them: the cell-wise fields, or their smoothed P1
+        versions with ``smoothed``."""
+        if self.method == "smoothed":
+            return self.source_s, self.K_s, self.KU_s
+        return self.source, self.K, self.KU
 
     def source_integral(self) -> np.ndarray:
-        """∫ S dx over the whole mesh (collective), for the momentum balance."""
+        """∫ S dx over the whole mesh of the source the fluid sees (collective)."""
+        if self.method == "smoothed":
+            if self._int_forms is None:
+                self._int_forms = [dx.form(self.source_s[i] * ufl.dx) for i in range(3)]
+            return np.array([self.msh.comm.allreduce(fem.assemble_scalar(f), op=dx.MPI.SUM)
+                             for f in self._int_forms])
         a = self.source.x.array.reshape(-1, 3)[self._sdof]
         local = (a * self.volume[:, None]).sum(axis=0)
         out = np.empty(3)
@@ -186,6 +207,12 @@ class VoidFraction:
         self._L = dx.form(self.alpha_p * psi * ufl.dx)
         self._b = dx.create_vector(self._L)
         self._ap1 = fem.Function(self._P1)
+        self._vector_forms = {}
+        P1v = dx.functionspace(msh, dx.element("Lagrange", msh, 1, shape=(3,)))
+        # what the fluid sees of the exchange: S, K, KU smoothed like α_f
+        self.source_s = fem.Function(P1v, name="particle_source")
+        self.KU_s = fem.Function(P1v)
+        self.K_s = fem.Function(self._P1)
         ksp = PETSc.KSP().create(msh.comm)
         ksp.setOperators(self._A)
         ksp.setType("cg")
@@ -193,12 +220,39 @@ class VoidFraction:
         ksp.setTolerances(rtol=1e-12, atol=1e-14)
         self._ksp = ksp
 
-    def _smooth(self) -> None:
-        dx.assemble_vector(self._b, self._L)
-        x = dx.petsc_vec(self._ap1)
-        self._ksp.solve(self._b, x)
+    def _solve(self, b, out) -> None:
+        x = dx.petsc_vec(out)
+        self._ksp.solve(b, x)
         if self._ksp.getConvergedReason() <= 0:
             raise CouplingError(f"void fraction smoothing: CG did not converge (reason "
                                 f"{self._ksp.getConvergedReason()})")
-        self._ap1.x.scatter_forward()
+        out.x.scatter_forward()
+
+    def _smooth(self) -> None:
+        dx.assemble_vector(self._b, self._L)
+        self._solve(self._b, self._ap1)
         self.alpha.x.array[:] = 1.0 - self._ap1.x.array
+
+    def smooth_vector(self, f, out) -> None:
+        """``out`` (P1 vector) = the smoothing operator applied to each component of ``f``; it
+        conserves ∫f dx (to the CG tolerance) and is self-adjoint, so exchanging momentum
+        through it in both directions keeps the balance."""
+        forms = self._vector_forms.get(id(f))
+        if forms is None:
+            psi = ufl.TestFunction(self._P1)
+            forms = [dx.form(f[i] * psi * ufl.dx) for i in range(3)]
+            self._vector_forms[id(f)] = forms
+        comp = self._ap1.copy()
+        a = out.x.array.reshape(-1, 3)
+        for i, L in enumerate(forms):
+            dx.assemble_vector(self._b, L)
+            self._solve(self._b, comp)
+            a[:, i] = comp.x.array
+        out.x.scatter_forward()
+
+    def smooth_scalar(self, f, out) -> None:
+        L = self._vector_forms.get(id(f))
+        if L is None:
+            L = self._vector_forms[id(f)] = dx.form(f * ufl.TestFunction(self._P1) * ufl.dx)
+        dx.assemble_vector(self._b, L)
+        self._solve(self._b, out)
