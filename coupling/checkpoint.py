@@ -11,11 +11,10 @@ from __future__ import annotations
 import glob
 import json
 import os
-import tempfile
 
 import numpy as np
 
-from dem.io import load_checkpoint, save_checkpoint
+from dem.io import load_checkpoint, save_checkpoint, write_atomic
 from fem_fluid.io import write_json_atomic
 
 from .errors import CouplingError
@@ -24,17 +23,7 @@ MANIFEST = "checkpoint.json"
 
 
 def _savez_atomic(path: str, arrays: dict) -> None:
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".tmp-", suffix=".npz")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_atomic(path, lambda f: np.savez(f, **arrays))
 
 
 def save(directory: str, cm, inserters, step: int, extra: dict | None = None) -> None:

@@ -15,7 +15,9 @@ import numpy as np
 from .walls import RECORD_COLUMNS
 
 
-def _atomic(path: str, write) -> None:
+def write_atomic(path: str, write) -> None:
+    """Call ``write(f)`` on a temporary file beside ``path`` and rename it: a crash leaves the
+    old file or the new one, whole."""
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.basename(path))
@@ -34,7 +36,7 @@ def _atomic(path: str, write) -> None:
 def save_checkpoint(path: str, solver) -> None:
     """The whole evolving state of a :class:`DEMSolver` (contact history included)."""
     state = solver.state()
-    _atomic(path, lambda f: np.savez(f, **state))
+    write_atomic(path, lambda f: np.savez(f, **state))
 
 
 def load_checkpoint(path: str, solver) -> None:
@@ -67,13 +69,13 @@ def write_vtk(path: str, particles, extra: dict | None = None) -> None:
         else:
             buf.write(f"VECTORS {name} double\n")
         np.savetxt(buf, a, fmt="%.9g")
-    _atomic(path, lambda f: f.write(buf.getvalue().encode()))
+    write_atomic(path, lambda f: f.write(buf.getvalue().encode()))
 
 
 def save_records(path: str, records: dict, tags: list[str]) -> None:
     """Impact records as ``.npz`` (columns + tag names) or ``.csv`` (tag as its name)."""
     if path.endswith(".npz"):
-        _atomic(path, lambda f: np.savez(f, tags=np.array(tags), **records))
+        write_atomic(path, lambda f: np.savez(f, tags=np.array(tags), **records))
         return
     if not path.endswith(".csv"):
         raise ValueError(f"records file {path!r}: use .npz or .csv")
@@ -87,4 +89,4 @@ def save_records(path: str, records: dict, tags: list[str]) -> None:
             row.append(tags[int(v)] if c == "tag" else (str(int(v)) if c in ("gid", "feature")
                                                         else f"{v:.9g}"))
         buf.write(",".join(row) + "\n")
-    _atomic(path, lambda f: f.write(buf.getvalue().encode()))
+    write_atomic(path, lambda f: f.write(buf.getvalue().encode()))
