@@ -129,7 +129,10 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     say(f"[vansdem] coupled ({cfg.mode}): {dem.particles.n_alive} particles, fluid "
         f"{cm.fluid.num_dofs} dofs, dt_f = {dt_f:.4g} s = {N} x dt_p {dt_p:.4g} s, forces "
         f"{', '.join(cfg.forces)}, void fraction '{cfg.void_fraction}'")
-    fields = FieldOutput(cm.fluid, os.path.join(out, "fields"))
+    extra = ()
+    if cm.two_way:  # what the fluid sees of the particles
+        extra = (cm.vf.alpha, cm.vf.fluid_terms()[0])
+    fields = FieldOutput(cm.fluid, os.path.join(out, "fields"), extra=extra)
     pdir = os.path.join(out, "particles")
     if comm.rank == 0:
         os.makedirs(pdir, exist_ok=True)

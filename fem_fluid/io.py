@@ -15,10 +15,11 @@ class FieldOutput:
 
     Both are interpolated to Lagrange functions of the mesh's geometry degree (what XDMF requires
     and what VTX shows best), and written to ``path`` + ``.bp`` (VTX, where DOLFINx has ADIOS2)
-    or ``.xdmf`` (otherwise).
+    or ``.xdmf`` (otherwise).  ``extra``: further Functions (scalar or vector, e.g. the void
+    fraction and the particle source of a coupled run), written under their own names.
     """
 
-    def __init__(self, solver, path: str):
+    def __init__(self, solver, path: str, extra=()):
         msh = solver.msh
         deg = dx.geometry_degree(msh)
         gdim = msh.geometry.dim
@@ -35,6 +36,10 @@ class FieldOutput:
                 f = dx.dolfinx.fem.Function(Qo, name=name)
                 self.turb.append((f, src))
                 out.append(f)
+        for src in extra:
+            f = dx.dolfinx.fem.Function(Vo if src.ufl_shape else Qo, name=src.name)
+            self.turb.append((f, src))
+            out.append(f)
         self._w = dx.field_writer(msh.comm, path, out)
         self.filename = self._w.filename
 
