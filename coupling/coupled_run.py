@@ -188,13 +188,14 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
             el = now - wall0
             say(f"[vansdem] step {n}/{n_steps} t = {dem.t:.5g}: {its} Newton its, "
                 f"{row['particles']} particles, mean v_z {row['vz_mean']:.4g} m/s"
-                f" | elapsed {el:.0f} s, ETA {el / n * (n_steps - n):.0f} s")
+                f" | elapsed {el:.0f} s, ETA {el / (n - first + 1) * (n_steps - n):.0f} s")
             sys.stdout.flush()
             last = now
     if not out_every or n_steps % out_every:
         write(dem.t)
     fields.close()
     _write_history(hist_path, history, comm)
+    N, dt_p = cm.sub_steps(dt_f)  # with the particles present at the end
     summary.update(cm.summary())
     summary.update({k: v for k, v in history[-1].items() if k != "t"} if history else {})
     summary.update({"steps": n_steps, "end_time": dem.t, "sub_steps": N, "dt_particles": dt_p,
