@@ -78,9 +78,10 @@ def _box(comm):
     return generators.load("closed-box", comm, lx=0.02, ly=0.02, lz=0.04, level=0)
 
 
-def _start_above_a_rank_boundary(comm):
-    """A point 0.1 mm above the first place where a vertical line changes owner rank."""
-    loc = Locator(_box(comm).mesh)
+def _start_above_a_rank_boundary(tm, comm):
+    """A point 0.1 mm above the first place where a vertical line changes owner rank (of this
+    mesh: the partitioner need not cut a second load of it the same way)."""
+    loc = Locator(tm.mesh)
     z = np.linspace(0.035, 0.005, 301)
     for x, y in ((0.0101, 0.0099), (0.005, 0.005), (0.015, 0.015), (0.005, 0.015)):
         P = np.column_stack([np.full_like(z, x), np.full_like(z, y), z])
@@ -94,9 +95,9 @@ def _start_above_a_rank_boundary(comm):
 
 
 def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pressure-gradient"),
-              start=(0.0101, 0.0099, 0.032)):
+              start=(0.0101, 0.0099, 0.032), tm=None):
     """One sphere released at rest in a closed box of liquid (2 x 2 x 4 cm, 2k tetrahedra)."""
-    tm = _box(comm)
+    tm = tm or _box(comm)
     params = FluidParams(density=1000.0, viscosity=mu, dt=dt, scheme="bdf1", gravity=G,
                          steady=mode == "one-way")
     ps = ParticleSet()
@@ -159,8 +160,9 @@ def test_parallel_two_way_settling_matches_the_serial_run(comm):
     """The sphere falls through the rank boundary (both ranks own it in turn); its velocity
     history matches the serial run to the fluid solver's round-off."""
     d, mu = 2.5e-4, 0.01
-    x0 = _start_above_a_rank_boundary(comm)
-    _, v, cm, owners = _settling(comm, "two-way", d, mu, 2e-3, 30, start=x0)
+    tm = _box(comm)
+    x0 = _start_above_a_rank_boundary(tm, comm)
+    _, v, cm, owners = _settling(comm, "two-way", d, mu, 2e-3, 30, start=x0, tm=tm)
     ser = None
     if comm.rank == 0:
         ser = _settling(dx.MPI.COMM_SELF, "two-way", d, mu, 2e-3, 30, start=x0)[1]
