@@ -210,16 +210,19 @@ def _bed(comm, method, velocities, steps=25, drag="explicit", dt=2e-4):
     return out
 
 
+@pytest.mark.mpi
 @pytest.mark.parametrize("method, tol", [("smoothed", 0.01), ("sample-points", 0.03)])
 def test_fixed_bed_pressure_drop_is_ergun(comm, method, tol):
     """Re_p = 0.5 and 25 (viscous and inertial Ergun terms), Gidaspow drag, model A: Δp/L within
     3 % of Ergun (measured: smoothed 0.1 %, sample points 1.1-1.6 %); the source
-    integral balances the particle forces to round-off."""
+    integral balances the particle forces to round-off, on 1 and on 2 ranks (sample points
+    straddle the rank boundary there)."""
     for err, balance in _bed(comm, method, (1e-3, 5e-2)):
         assert abs(err) < tol
         assert balance < 1e-10
 
 
+@pytest.mark.mpi
 def test_implicit_drag_takes_ten_times_the_explicit_limit(comm):
     """dt_f = 2 ms, 5-10x beyond the explicit source's limit: stable, Ergun within 3 % (the
     particles see the cell-mean velocity here; measured -0.2 %, -0.4 %), and as the flow
