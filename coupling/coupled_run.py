@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import io as _io
 import math
 import os
 import sys
@@ -17,7 +16,7 @@ from dem.insertion import Box, Disk, Inserter
 from dem.io import write_vtk
 from dem.walls import read_gmsh
 from fem_fluid import _dolfinx as dx
-from fem_fluid.io import FieldOutput, write_atomic, write_json_atomic
+from fem_fluid.io import FieldOutput, write_json_atomic
 from meshes import generators
 
 from . import checkpoint
@@ -56,19 +55,18 @@ def build_dem(sc: Scene, tm, comm) -> tuple[DEMSolver, list]:
                                  for it in P.interactions})
     walls = Walls()
     outlets = []
+    wm = index[P.wall_material] if P.wall_material else 0
     if P.walls or P.outlets:
         tri = read_gmsh(_mesh_path(sc, comm))
         allv = np.concatenate([v for v, _ in tri.values()])
         centre = allv.mean(axis=0)
-        wm = index[P.wall_material] if P.wall_material else 0
         for name in P.walls:
             V, F = tri[name]
             walls.triangles(V, F, material=wm, tag=name)
         for name in P.outlets:
             outlets.append(_outlet_plane(name, *tri[name], centre))
     for pl in P.planes:
-        walls.plane(pl["point"], pl["normal"], material=index[P.wall_material] if P.wall_material
-                    else 0, tag="plane")
+        walls.plane(pl["point"], pl["normal"], material=wm, tag="plane")
     ps = ParticleSet()
     for spec in P.points:
         m = index[spec.material] if spec.material else 0
@@ -90,16 +88,6 @@ def build_dem(sc: Scene, tm, comm) -> tuple[DEMSolver, list]:
                     rayleigh_fraction=P.rayleigh_fraction, outlets=outlets,
                     pair_contacts=sc.coupling.mode == "four-way")
     return dem, inserters
-
-
-def _write_history(path: str, history: list, comm) -> None:
-    if comm.rank == 0 and history:
-        buf = _io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=list(history[-1]))
-        w.writeheader()
-        for r in history:
-            w.writerow({k: f"{r.get(k, float('nan')):.12g}" for k in history[-1]})
-        write_atomic(path, buf.getvalue())
 
 
 def _read_history(path: str, t_max: float, comm) -> list:
@@ -156,10 +144,9 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     if restart:
         man = checkpoint.load(restart, cm, inserters)
         first, frame = man["step"] + 1, man["frame"]
-        history = _read_history(os.path.join(restart, "history.csv"), man["t"], comm)
+        recorder.rows = _read_history(os.path.join(restart, "history.csv"), man["t"], comm)
         say(f"[vansdem] restarted from {restart} at step {man['step']} (t = {man['t']:.6g})")
     else:
-        history = []
         cm.initialise()
         write(0.0)
     last = time.perf_counter()
@@ -170,18 +157,17 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         ps = dem.particles
         alive = ps.alive[: ps.n]
         v = ps.v[: ps.n][alive]
-        row = recorder.record(cm.fluid.t if not fl.params.steady else dem.t)
+        row = recorder.record(cm.fluid.t if not fl.params.steady else dem.t)  # kept in .rows
         row.update({"t": dem.t, "particles": int(alive.sum()),
                     "vx_mean": float(v[:, 0].mean()) if len(v) else 0.0,
                     "vy_mean": float(v[:, 1].mean()) if len(v) else 0.0,
                     "vz_mean": float(v[:, 2].mean()) if len(v) else 0.0,
                     "v_max": float(np.linalg.norm(v, axis=1).max()) if len(v) else 0.0,
                     "momentum_balance": cm.momentum_balance()})
-        history.append(row)
         if out_every and n % out_every == 0:
             write(dem.t)
         if ck_every and n % ck_every == 0:
-            _write_history(os.path.join(ck_dir, "history.csv"), history, comm)
+            recorder.write(os.path.join(ck_dir, "history.csv"), comm)
             checkpoint.save(ck_dir, cm, inserters, n, extra={"frame": frame})
         now = time.perf_counter()
         if now - last >= sc.scene.progress_interval or n == n_steps:
@@ -194,10 +180,11 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     if not out_every or n_steps % out_every:
         write(dem.t)
     fields.close()
-    _write_history(hist_path, history, comm)
+    recorder.write(hist_path, comm)
     N, dt_p = cm.sub_steps(dt_f)  # with the particles present at the end
     summary.update(cm.summary())
-    summary.update({k: v for k, v in history[-1].items() if k != "t"} if history else {})
+    rows = recorder.rows
+    summary.update({k: v for k, v in rows[-1].items() if k != "t"} if rows else {})
     summary.update({"steps": n_steps, "end_time": dem.t, "sub_steps": N, "dt_particles": dt_p,
                     "inserted": sum(i.inserted for i in inserters),
                     "insertion_missed": sum(i.missed for i in inserters),

@@ -56,17 +56,17 @@ class FluidFields:
         a = f.x.array.reshape(-1, 3)
         return a[self._cell_dofs[cells]]
 
-    def at(self, x: np.ndarray, cells: np.ndarray):
+    def at(self, x: np.ndarray, cells: np.ndarray, velocity: bool = True):
         """(u, grad_p, curl_u) at points ``x`` in owned ``cells`` (all >= 0); the fields that
-        are not needed come back as zeros."""
+        are not needed (u with ``velocity=False``) come back as zeros."""
         n = len(x)
         u = np.zeros((n, 3))
         gp = np.zeros((n, 3))
         cu = np.zeros((n, 3))
-        if n:
+        if n and velocity:
             u[:] = np.asarray(self.u.eval(np.ascontiguousarray(x), cells.astype(np.int32))).reshape(n, 3)
-            if self.grad_p is not None:
-                gp[:] = self._cellwise(self.grad_p, cells)
-            if self.curl_u is not None:
-                cu[:] = self._cellwise(self.curl_u, cells)
+        if self.grad_p is not None:
+            gp[:] = self._cellwise(self.grad_p, cells)
+        if self.curl_u is not None:
+            cu[:] = self._cellwise(self.curl_u, cells)
         return u, gp, cu

@@ -22,44 +22,35 @@ from .errors import CouplingError
 TOL = 1e-10  # barycentric tolerance (relative to the cell), for points on faces
 
 
+@njit(cache=True)
+def _depth(x, i, c, X0, Jinv):
+    """Smallest barycentric coordinate of point x[i] in straight cell c (>= 0: inside)."""
+    s = 0.0
+    low = np.inf
+    for a in range(3):
+        lam = 0.0
+        for b in range(3):
+            lam += Jinv[c, a, b] * (x[i, b] - X0[c, b])
+        s += lam
+        low = min(low, lam)
+    return min(low, 1.0 - s)
+
+
 @njit(cache=True, parallel=True)
 def _inside(x, cells, X0, Jinv, tol, out):
     for i in prange(x.shape[0]):
-        c = cells[i]
-        out[i] = False
-        if c < 0:
-            continue
-        s = 0.0
-        ok = True
-        for a in range(3):
-            lam = 0.0
-            for b in range(3):
-                lam += Jinv[c, a, b] * (x[i, b] - X0[c, b])
-            s += lam
-            if lam < -tol:
-                ok = False
-        out[i] = ok and s <= 1.0 + tol
+        out[i] = cells[i] >= 0 and _depth(x, i, cells[i], X0, Jinv) >= -tol
 
 
 @njit(cache=True)
 def _best(x, offsets, cand, X0, Jinv, tol, out):
-    """Among each point's candidate cells, the one it lies deepest in (largest smallest
-    barycentric coordinate), if that is >= -tol."""
+    """Among each point's candidate cells, the one it lies deepest in, if that is >= -tol."""
     for i in range(x.shape[0]):
         best, arg = -np.inf, -1
         for k in range(offsets[i], offsets[i + 1]):
-            c = cand[k]
-            s = 0.0
-            low = np.inf
-            for a in range(3):
-                lam = 0.0
-                for b in range(3):
-                    lam += Jinv[c, a, b] * (x[i, b] - X0[c, b])
-                s += lam
-                low = min(low, lam)
-            low = min(low, 1.0 - s)
-            if low > best:
-                best, arg = low, c
+            d = _depth(x, i, cand[k], X0, Jinv)
+            if d > best:
+                best, arg = d, cand[k]
         out[i] = arg if best >= -tol else -1
 
 

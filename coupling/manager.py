@@ -189,6 +189,12 @@ class CouplingManager:
         self._n_located = n
         return cells
 
+    def _void_fraction(self, cells) -> None:
+        """α_f (and the weights the source uses) from the particles at their ``cells``."""
+        ps = self.dem.particles
+        self.vf.distribute(ps.x[: ps.n], ps.radius[: ps.n], cells)
+        self.vf.update_alpha(ps.radius[: ps.n])
+
     def _allsum(self, a: np.ndarray) -> np.ndarray:
         if self.comm.size == 1:
             return a
@@ -203,7 +209,7 @@ class CouplingManager:
         n = ps.n
         mine = np.flatnonzero(cells >= 0)
         buf = np.zeros((n, 11))
-        u, gp, cu = self.fields.at(ps.x[mine], cells[mine])
+        u, gp, cu = self.fields.at(ps.x[mine], cells[mine], velocity=not self.implicit)
         buf[mine, 0:3], buf[mine, 3:6], buf[mine, 6:9] = u, gp, cu
         if self.two_way:
             a = self.vf.alpha
@@ -243,8 +249,7 @@ class CouplingManager:
         if self.two_way:
             t0 = time.perf_counter()
             ps = self.dem.particles
-            self.vf.distribute(ps.x[: ps.n], ps.radius[: ps.n], cells)
-            self.vf.update_alpha(ps.radius[: ps.n])
+            self._void_fraction(cells)
             self.fluid.reset_alpha_history()
             self.times.void_fraction += time.perf_counter() - t0
         self._located = True
@@ -267,8 +272,7 @@ class CouplingManager:
         if ps.next_gid > len(self._cell_by_gid) or ps.n != self._n_located:  # inserted ones
             cells = self._locate()
             if self.two_way:
-                self.vf.distribute(ps.x[: ps.n], ps.radius[: ps.n], cells)
-                self.vf.update_alpha(ps.radius[: ps.n])
+                self._void_fraction(cells)
             now = time.perf_counter()
             T.locate += now - t0
             t0 = now
@@ -315,8 +319,7 @@ class CouplingManager:
 
         if self.two_way:
             if not self.config.frozen_particles:  # frozen: α_f as set by initialise()
-                self.vf.distribute(ps.x[:m], ps.radius[:m], cells)
-                self.vf.update_alpha(ps.radius[:m])
+                self._void_fraction(cells)
             t5 = time.perf_counter()
             T.void_fraction += t5 - t4
             f_p = to_fluid + beta[:, None] * (u - ps.v[:m])  # force of the fluid on each particle
@@ -378,8 +381,7 @@ class CouplingManager:
         if self.two_way:
             ps = self.dem.particles
             cells = self._cell_by_gid[ps.gid[: ps.n]]
-            self.vf.distribute(ps.x[: ps.n], ps.radius[: ps.n], cells)
-            self.vf.update_alpha(ps.radius[: ps.n])
+            self._void_fraction(cells)
         self.steps, self.outside, self.vf.bound_hits, self.loc.searches = \
             (int(v) for v in d["counters"])
         for k, v in zip(self.times.as_dict(), d["times"]):
