@@ -2,6 +2,8 @@
 
     vansdem run SCENE.toml [-o OUTPUT_DIR] [--restart OUTPUT_DIR/checkpoint]
     vansdem mesh GENERATOR [--PARAMETER VALUE ...] -o FILE.msh   (vansdem mesh fpp --help)
+    vansdem report RUN_DIR [--overlay RUN_DIR] [-o REPORT_DIR]   (FPP device runs)
+    vansdem sweep SWEEP.toml [-o OUTPUT_DIR]   (the cases of a table, resumable, one report)
 
 Bad input exits with code 2 and one line naming the key, the value and what is allowed.
 """
@@ -66,6 +68,27 @@ def _mesh(args) -> int:
     return 0
 
 
+def _report(args) -> int:
+    from .errors import CouplingError
+    from .report import report
+
+    try:
+        res = report(args.run_dir, args.overlay, args.output)
+    except CouplingError as e:
+        print(f"vansdem: report error: {e}", file=sys.stderr)
+        return 2
+    print(f"[vansdem] {res['label']}: {res['workpiece_contacts']} workpiece contacts, uniformity "
+          f"CoV {res['uniformity_cov']:.4g} (Poisson floor {res['uniformity_poisson_floor']:.4g})")
+    print("[vansdem] written: " + ", ".join(res["files"]))
+    return 0
+
+
+def _sweep(args) -> int:
+    from .sweep import main_sweep
+
+    return main_sweep(args)
+
+
 def _mesh_parsers(sub) -> None:
     from meshes.generators import GENERATORS
 
@@ -90,6 +113,17 @@ def main(argv=None) -> int:
     r.add_argument("--restart", default=None, metavar="DIR",
                    help="continue from the checkpoint in DIR (e.g. OUTPUT/checkpoint)")
     r.set_defaults(fn=_run)
+    rp = sub.add_parser("report", help="contact maps, collision velocity and pressure, R* of an "
+                        "FPP device run")
+    rp.add_argument("run_dir")
+    rp.add_argument("--overlay", default=None, metavar="RUN_DIR",
+                    help="a second run (e.g. inlets rotated by 60 degrees) overlaid on the map")
+    rp.add_argument("-o", "--output", default=None, help="report directory (default RUN_DIR/report)")
+    rp.set_defaults(fn=_report)
+    sw = sub.add_parser("sweep", help="run the cases of a sweep file (resumable) and report them")
+    sw.add_argument("sweep")
+    sw.add_argument("-o", "--output", default=None, help="output directory (default results/NAME)")
+    sw.set_defaults(fn=_sweep)
     _mesh_parsers(sub)
     args = ap.parse_args(argv)
     return args.fn(args)

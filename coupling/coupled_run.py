@@ -13,7 +13,7 @@ import numpy as np
 
 from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet, Walls
 from dem.insertion import Box, Disk, Inserter
-from dem.io import write_vtk
+from dem.io import save_records, write_vtk
 from dem.walls import read_gmsh
 from fem_fluid import _dolfinx as dx
 from fem_fluid.io import FieldOutput, write_json_atomic
@@ -31,15 +31,65 @@ def _mesh_path(sc: Scene, comm) -> str:
     return comm.bcast(path, root=0)
 
 
-def _outlet_plane(name, V, F, centre_of_domain):
-    """(point, inward normal) of a plane boundary made of triangles V[F]."""
+def _plane_or_cylinder(key, V, F, centre_of_domain):
+    """A boundary made of triangles V[F] as a plane (point, inward normal) or a
+    cylinder (point on the axis, axis, radius), e.g. the rim of a radial passage.  The normals of
+    a cylinder's faces are nearly perpendicular to its axis (exactly, but for the chords of the
+    triangulation), so the axis is the direction in which they have the least component; the
+    centre is the least-squares circle of the vertices, which must lie on it to 1e-6."""
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     nrm = np.cross(b - a, c - a)
-    n0 = nrm[0] / np.linalg.norm(nrm[0])
-    if not np.allclose(np.abs(nrm / np.linalg.norm(nrm, axis=1)[:, None] @ n0), 1.0, atol=1e-6):
-        raise SceneError(f"particles.outlets = {name!r}: an outlet must be a plane boundary")
-    p = V[np.unique(F)].mean(axis=0)
-    return p, n0 if n0 @ (centre_of_domain - p) > 0 else -n0
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    n0 = nrm[0]
+    X = V[np.unique(F)]
+    if np.allclose(np.abs(nrm @ n0), 1.0, atol=1e-6):
+        p = X.mean(axis=0)
+        return p, n0 if n0 @ (centre_of_domain - p) > 0 else -n0
+    w, vec = np.linalg.eigh(nrm.T @ nrm)
+    if w[0] < 0.05 * w[2]:
+        from scipy.optimize import least_squares
+
+        e0 = vec[:, 0]
+        e1, e2 = vec[:, 1], vec[:, 2]
+
+        def frame(q):  # axis tilted from e0 by (q0, q1), centre (q2, q3) in the e1-e2 plane
+            ax = e0 + q[0] * e1 + q[1] * e2
+            return ax / np.linalg.norm(ax), q[2] * e1 + q[3] * e2
+
+        def dist(q):
+            ax, c = frame(q)
+            d = X - c
+            return np.linalg.norm(d - np.outer(d @ ax, ax), axis=1)
+
+        u, v = X @ e1, X @ e2  # first guess: the circle u² + v² + D u + E v + F0 = 0
+        D, E, _ = np.linalg.lstsq(np.column_stack([u, v, np.ones_like(u)]), -(u**2 + v**2),
+                                  rcond=None)[0]
+        q = least_squares(lambda q: dist(q) - dist(q).mean(), [0.0, 0.0, -D / 2, -E / 2],
+                          xtol=1e-15, ftol=1e-15, gtol=1e-15).x
+        r = dist(q)
+        if np.ptp(r) < 1e-6 * r.mean():
+            ax, c = frame(q)
+            return c + (X.mean(axis=0) - c) @ ax * ax, ax, float(r.mean())
+    raise SceneError(f"{key}: must be a plane or a cylindrical boundary")
+
+
+def _insertion_disk(spec, tri: dict, centre) -> Disk:
+    """The disk of a plane boundary's area around its centroid, normal into the domain, less
+    the largest particle radius."""
+    key = f"particles.insert.boundary = {spec.boundary!r}"
+    if spec.boundary not in tri:
+        raise SceneError(f"{key}: the mesh has no such boundary; its boundaries are {sorted(tri)}")
+    V, F = tri[spec.boundary]
+    region = _plane_or_cylinder(key, V, F, centre)
+    if len(region) != 2:
+        raise SceneError(f"{key}: particles are inserted through plane boundaries only")
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    areas = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    mid = (areas[:, None] * (a + b + c) / 3).sum(axis=0) / areas.sum()
+    radius = math.sqrt(areas.sum() / math.pi) - 0.5 * spec.size.largest
+    if radius <= 0:
+        raise SceneError(f"{key}: the boundary is narrower than the particles")
+    return Disk(tuple(mid), tuple(region[1]), radius)
 
 
 def build_dem(sc: Scene, tm, comm) -> tuple[DEMSolver, list]:
@@ -56,15 +106,15 @@ def build_dem(sc: Scene, tm, comm) -> tuple[DEMSolver, list]:
     walls = Walls()
     outlets = []
     wm = index[P.wall_material] if P.wall_material else 0
-    if P.walls or P.outlets:
+    tri, centre = {}, None
+    if P.walls or P.outlets or any(spec.boundary for spec in P.insert):
         tri = read_gmsh(_mesh_path(sc, comm))
-        allv = np.concatenate([v for v, _ in tri.values()])
-        centre = allv.mean(axis=0)
+        centre = np.concatenate([v for v, _ in tri.values()]).mean(axis=0)
         for name in P.walls:
             V, F = tri[name]
             walls.triangles(V, F, material=wm, tag=name)
         for name in P.outlets:
-            outlets.append(_outlet_plane(name, *tri[name], centre))
+            outlets.append(_plane_or_cylinder(f"particles.outlets = {name!r}", *tri[name], centre))
     for pl in P.planes:
         walls.plane(pl["point"], pl["normal"], material=wm, tag="plane")
     ps = ParticleSet()
@@ -79,9 +129,15 @@ def build_dem(sc: Scene, tm, comm) -> tuple[DEMSolver, list]:
     inserters = []
     for spec in P.insert:
         m = index[spec.material] if spec.material else 0
-        region = (Disk(spec.centre, spec.normal, spec.radius) if spec.radius
-                  else Box(spec.lower, spec.upper))
-        inserters.append(Inserter(region, spec.rate, spec.velocity, spec.size,
+        velocity = spec.velocity
+        if spec.boundary:
+            region = _insertion_disk(spec, tri, centre)
+            velocity = velocity or tuple(spec.speed * np.asarray(region.normal))
+        elif spec.radius:
+            region = Disk(spec.centre, spec.normal, spec.radius)
+        else:
+            region = Box(spec.lower, spec.upper)
+        inserters.append(Inserter(region, spec.rate, velocity, spec.size,
                                   mats[m].density, material=m,
                                   velocity_spread=spec.velocity_spread, seed=spec.seed))
     dem = DEMSolver(ps, table, walls, gravity=P.gravity, rolling=P.rolling,
@@ -124,7 +180,11 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     pdir = os.path.join(out, "particles")
     if comm.rank == 0:
         os.makedirs(pdir, exist_ok=True)
-    n_steps = int(round(sc.scene.end_time / dt_f))
+    t_start = cfg.spinup_time  # the particles start after the fluid's spin-up
+    if not sc.scene.end_time > t_start:
+        raise SceneError(f"scene.end_time = {sc.scene.end_time}: must exceed "
+                         f"coupling.spinup_time = {t_start} (the particles run in between)")
+    n_steps = int(round((sc.scene.end_time - t_start) / dt_f))
     out_every = (max(1, int(round(sc.scene.output_interval / dt_f)))
                  if sc.scene.output_interval > 0 else 0)
     frame = 0
@@ -148,7 +208,18 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         say(f"[vansdem] restarted from {restart} at step {man['step']} (t = {man['t']:.6g})")
     else:
         cm.initialise()
-        write(0.0)
+        last = time.perf_counter()
+
+        def progress(i, n):
+            nonlocal last
+            now = time.perf_counter()
+            if now - last >= sc.scene.progress_interval or i == n:
+                el = now - wall0
+                say(f"[vansdem] fluid spin-up {i}/{n} t = {cm.fluid.t:.5g} | elapsed {el:.0f} s")
+                last = now
+
+        summary["spinup_steps"] = cm.spin_up(progress)
+        write(dem.t)
     last = time.perf_counter()
     for n in range(first, n_steps + 1):
         for ins in inserters:
@@ -163,6 +234,7 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
                     "vy_mean": float(v[:, 1].mean()) if len(v) else 0.0,
                     "vz_mean": float(v[:, 2].mean()) if len(v) else 0.0,
                     "v_max": float(np.linalg.norm(v, axis=1).max()) if len(v) else 0.0,
+                    "removed": dem.removed, "impacts": dem.n_records,
                     "momentum_balance": cm.momentum_balance()})
         if out_every and n % out_every == 0:
             write(dem.t)
@@ -181,16 +253,21 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         write(dem.t)
     fields.close()
     recorder.write(hist_path, comm)
+    impacts = os.path.join(out, "impacts.npz")
+    if comm.rank == 0:  # the DEM is replicated: rank 0 holds every record
+        save_records(impacts, dem.impact_records(), dem.walls.tags)
     N, dt_p = cm.sub_steps(dt_f)  # with the particles present at the end
     summary.update(cm.summary())
     rows = recorder.rows
     summary.update({k: v for k, v in rows[-1].items() if k != "t"} if rows else {})
+    st = cm.fluid.stats
+    summary.update({"newton_iterations": st.newton_iterations, "jacobian_retries": st.jacobian_retries})
     summary.update({"steps": n_steps, "end_time": dem.t, "sub_steps": N, "dt_particles": dt_p,
                     "inserted": sum(i.inserted for i in inserters),
                     "insertion_missed": sum(i.missed for i in inserters),
                     "wall_total_s": time.perf_counter() - wall0,
                     "fields": os.path.abspath(fields.filename), "particles_dir": os.path.abspath(pdir),
-                    "history": os.path.abspath(hist_path)})
+                    "history": os.path.abspath(hist_path), "impacts_file": os.path.abspath(impacts)})
     if comm.rank == 0:
         write_json_atomic(os.path.join(out, "summary.json"), summary)
     return summary

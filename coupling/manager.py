@@ -28,6 +28,7 @@ from fem_fluid import _dolfinx as dx
 
 from . import forces as F_
 from .errors import CouplingError
+from .errors import CouplingError
 from .fields import FluidFields
 from .forces.kernel import evaluate
 from .locate import Locator
@@ -51,7 +52,10 @@ class CouplingConfig:
     drag: ``explicit`` (the source holds the forces the particles felt: ∫S = -ΣF to round-off,
     stable for dt_f below the relaxation limit) or ``implicit`` (S = Σ w β (v_p - u)/V_c with
     the fluid's new u: no step limit; the exchange balances to O(dt_f), exactly in a steady
-    state; the particles still see u at their centres)."""
+    state; the particles still see u at their centres).  ``spinup_time``: the fluid alone is
+    advanced that long (steps of ``spinup_dt``, default the fluid's dt) before the particles
+    move, so that they enter a developed flow (the clock then starts the particles at that
+    time; a turbulent device flow from rest takes several through-flow times)."""
 
     mode: str = "two-way"
     forces: tuple = ("drag:di-felice", "pressure-gradient")
@@ -63,6 +67,8 @@ class CouplingConfig:
     frozen_particles: bool = False
     relaxation_limit: float = 1.0
     drag: str = "explicit"
+    spinup_time: float = 0.0
+    spinup_dt: float = 0.0
 
     def __post_init__(self):
         _req(self.mode in MODES, "mode", self.mode, f"one of {list(MODES)}")
@@ -73,6 +79,8 @@ class CouplingConfig:
         _req(self.relaxation_limit > 0, "relaxation_limit", self.relaxation_limit, "must be > 0")
         _req(self.drag in ("explicit", "implicit"), "drag", self.drag,
              "'explicit' or 'implicit'")
+        _req(self.spinup_time >= 0, "spinup_time", self.spinup_time, "must be >= 0 (s)")
+        _req(self.spinup_dt >= 0, "spinup_dt", self.spinup_dt, "must be >= 0 (s; 0: fluid.dt)")
         known = F_.names()
         drags = [f for f in self.forces if f.startswith("drag:")]
         for f in self.forces:
@@ -253,6 +261,28 @@ class CouplingManager:
             self.fluid.reset_alpha_history()
             self.times.void_fraction += time.perf_counter() - t0
         self._located = True
+
+    def spin_up(self, progress=None) -> int:
+        """The fluid alone for ``spinup_time`` (particles held, their void fraction seen, no
+        momentum source); the DEM clock is then set to the fluid's.  Returns the steps taken."""
+        c = self.config
+        if c.spinup_time <= 0:
+            return 0
+        if self.fluid.params.steady:
+            raise CouplingError("coupling.spinup_time: a steady fluid needs no spin-up "
+                                "(set fluid.steady = false or spinup_time = 0)")
+        dt = c.spinup_dt or self.fluid.params.dt
+        n = max(1, int(round(c.spinup_time / dt)))
+        t0 = time.perf_counter()
+        for i in range(1, n + 1):
+            self.fluid.step(dt)
+            if progress:
+                progress(i, n)
+        self.times.fluid += time.perf_counter() - t0
+        self.dem.t = self.fluid.t
+        if self.two_way:
+            self.fluid.reset_alpha_history()
+        return n
 
     def sub_steps(self, dt_f: float) -> tuple[int, float]:
         """(N, dt_p) for a fluid step dt_f."""

@@ -55,11 +55,19 @@ class _Recorder:
             row["cL"] = self.scale * F[1]
         if self.probe is not None:
             p = self.probe(self.solver.pressure())[:, 0]
+            U = np.linalg.norm(self.probe(self.solver.velocity()), axis=1)
             for i, val in enumerate(p):
                 row[f"p{i}"] = val
+            for i, val in enumerate(U):
+                row[f"U{i}"] = val
             pd = self.sc.fluid.probes.pressure_difference
             if pd:
                 row["dp"] = p[pd[0]] - p[pd[1]]
+        fluxes = self.sc.fluid.probes.fluxes if self.sc.fluid.probes else ()
+        for name in fluxes:
+            row[f"Q_{name}"] = self.solver.flux(name, self.tm.facet_tags, self.tm.facet_names)
+        if len(fluxes) > 1:
+            row["Q_net"] = sum(row[f"Q_{name}"] for name in fluxes)
         self.rows.append(row)
         return row
 
@@ -84,6 +92,8 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
     wall0 = time.perf_counter()
     if comm.rank == 0:
         os.makedirs(out, exist_ok=True)
+        with open(sc.path) as f:  # the run's own copy: reports and reruns need not find the original
+            write_atomic(os.path.join(out, "scene.toml"), f.read())
     comm.barrier()
 
     t0 = time.perf_counter()
@@ -161,6 +171,7 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
     st = solver.stats
     summary.update({"newton_iterations": st.newton_iterations,
                     "linear_iterations": st.linear_iterations, "solves": st.solves,
+                    "jacobian_retries": st.jacobian_retries,
                     "wall_solve_s": st.wall_s, "wall_total_s": time.perf_counter() - wall0,
                     "fields": os.path.abspath(fields.filename),
                     "history": os.path.abspath(os.path.join(out, "history.csv"))})

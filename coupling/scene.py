@@ -124,11 +124,14 @@ class ForcesSection:
 
 @dataclass(frozen=True)
 class ProbesSection:
-    """``[fluid.probes]``: points whose pressure and velocity are recorded; ``pressure_difference``
-    names two of them (by index) whose pressure difference is reported."""
+    """``[fluid.probes]``: points whose pressure and velocity magnitude are recorded
+    (``p<i>``, ``U<i>``); ``pressure_difference`` names two of them (by index) whose pressure
+    difference is reported; ``fluxes``: boundary tags whose outward volume flux ∫ α_f u·n dA
+    (m³/s) is recorded (``Q_<tag>``), with their sum ``Q_net`` when more than one is given."""
 
     points: tuple = ()
     pressure_difference: tuple = ()
+    fluxes: tuple = ()
 
     def __post_init__(self):
         for i, p in enumerate(self.points):
@@ -233,26 +236,38 @@ class LatticeSpec:
 @dataclass(frozen=True)
 class InsertSpec:
     """``[[particles.insert]]``: a birth rate (particles/s) through a disk (centre, normal,
-    radius) or into a box (lower, upper); sizes from ``[size]`` (see
-    :class:`dem.insertion.SizeDistribution`)."""
+    radius), through a plane mesh ``boundary`` such as an inlet (the disk of its area around its
+    centroid, less the largest particle radius, so that no particle starts in the pipe wall), or
+    into a box (lower, upper); sizes from ``[size]`` (see
+    :class:`dem.insertion.SizeDistribution`).  ``velocity`` [vx, vy, vz], or with a boundary
+    ``speed``: that speed along the boundary's inward normal."""
 
     rate: float
-    velocity: tuple
     size: SizeDistribution
+    velocity: tuple = ()
+    speed: float = 0.0
     material: str = ""
     centre: tuple = ()
     normal: tuple = ()
     radius: float = 0.0
+    boundary: str = ""
     lower: tuple = ()
     upper: tuple = ()
     velocity_spread: float = 0.0
     seed: int = 0
 
     def __post_init__(self):
-        disk = bool(self.centre or self.normal or self.radius)
-        box = bool(self.lower or self.upper)
-        _req(disk != box, "region", "disk" if disk else "none",
-             "give a disk (centre, normal, radius) or a box (lower, upper), not both")
+        regions = [k for k, on in (("disk", self.centre or self.normal or self.radius),
+                                   ("boundary", self.boundary), ("box", self.lower or self.upper))
+                   if on]
+        _req(len(regions) == 1, "region", regions or "none",
+             "give one of a disk (centre, normal, radius), a boundary, a box (lower, upper)")
+        if self.boundary and not self.velocity:
+            _req(self.speed > 0, "speed", self.speed,
+                 "must be > 0 (m/s, along the boundary's inward normal), or give velocity")
+        else:
+            _req(len(self.velocity) == 3 and not self.speed, "velocity", list(self.velocity),
+                 "three numbers [vx, vy, vz] (m/s); 'speed' only with a boundary")
 
 
 @dataclass(frozen=True)
@@ -260,8 +275,8 @@ class ParticlesSection:
     """``[particles]``: materials, interactions, initial particles and insertion, DEM walls (the
     mesh boundary tags the particles collide with, and ``planes``: walls only the particles see,
     such as a distributor plate, ``{point = [..], normal = [..]}`` with the normal towards the
-    particles), outlets (tags of plane boundaries behind which particles are removed), the DEM
-    step (``dt``, or as a fraction of the Rayleigh time)."""
+    particles), outlets (tags of plane or cylindrical boundaries beyond which particles are
+    removed), the DEM step (``dt``, or as a fraction of the Rayleigh time)."""
 
     materials: dict
     interactions: tuple
@@ -506,6 +521,10 @@ def check_tags(sc: Scene, facet_names: dict[str, int]) -> None:
         for key in ("walls", "outlets"):
             for name in getattr(sc.particles, key):
                 _req(name in facet_names, f"particles.{key}", name,
+                     f"a mesh boundary tag, one of {sorted(facet_names)}")
+        for spec in sc.particles.insert:
+            if spec.boundary:
+                _req(spec.boundary in facet_names, "particles.insert.boundary", spec.boundary,
                      f"a mesh boundary tag, one of {sorted(facet_names)}")
 
 

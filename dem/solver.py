@@ -40,6 +40,30 @@ class External:
 
 
 @njit(cache=True)
+def _remove_at_outlets(x, alive, n, outlets):
+    """Clear ``alive`` of particles behind an outlet: a plane row (0, point, normal, 0) removes
+    what lies against the normal, a cylinder row (1, point on the axis, axis, radius) what lies
+    farther than the radius from the axis.  Returns the number removed."""
+    gone = 0
+    for k in range(outlets.shape[0]):
+        px, py, pz = outlets[k, 1], outlets[k, 2], outlets[k, 3]
+        ax, ay, az = outlets[k, 4], outlets[k, 5], outlets[k, 6]
+        for i in range(n):
+            if not alive[i]:
+                continue
+            dx, dy, dz = x[i, 0] - px, x[i, 1] - py, x[i, 2] - pz
+            a = dx * ax + dy * ay + dz * az
+            if outlets[k, 0] == 0.0:
+                out = a < 0.0
+            else:
+                out = dx * dx + dy * dy + dz * dz - a * a > outlets[k, 7] ** 2
+            if out:
+                alive[i] = False
+                gone += 1
+    return gone
+
+
+@njit(cache=True)
 def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, material, gid, alive, n,
              x_ref, half_skin2, start, nbr, hist, pairs, rolling, bounds, spill, Fs, Ts, geom,
              near, tstart, tlist, outlets, gravity, F, T, wfeat, whist, winfo, ended, records,
@@ -52,14 +76,7 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
         if not resume:
             moved = kick_drift(x, v, omega, F, T, mass, inertia, n, 0.5 * dt, dt, gravity, has_ext,
                                ext_F, ext_T, beta, u_fluid, x_ref, half_skin2)
-            gone = 0
-            for k in range(outlets.shape[0]):
-                for i in range(n):
-                    if alive[i] and ((x[i, 0] - outlets[k, 0]) * outlets[k, 3]
-                                     + (x[i, 1] - outlets[k, 1]) * outlets[k, 4]
-                                     + (x[i, 2] - outlets[k, 2]) * outlets[k, 5]) < 0.0:
-                        alive[i] = False
-                        gone += 1
+            gone = _remove_at_outlets(x, alive, n, outlets)
             if gone > 0 or moved > 0:
                 return steps, t, n_rec, n_over, REBUILD
         resume = False
@@ -91,9 +108,12 @@ class DEMSolver:
         walls: static walls (or None).
         gravity: (gx, gy, gz) in m/s².
         rolling: "none", "cdt" (constant directional torque, type A) or "epsd" (type C).
-        skin: Verlet skin (m); default 0.2 x the largest radius... at least 10 % of the diameter.
+        skin: Verlet skin (m); default 20 steps of the fastest particle's travel, within 0.2-2 x
+            the largest radius (set at each rebuild).
         rayleigh_fraction: largest allowed dt as a fraction of the Rayleigh time.
-        outlets: planes (point, normal) behind which (against the normal) particles are removed.
+        outlets: where particles are removed: planes (point, normal), removing what lies
+            behind them (against the normal), and cylinders (point on the axis, axis, radius),
+            removing what lies outside the radius (e.g. the rim of a radial passage).
         threads: worker threads (default numba's, i.e. the number of cores).
         pair_contacts: False leaves particle-particle contacts out (one- and two-way coupling):
             no neighbour pairs are listed or evaluated; walls still act.
@@ -119,16 +139,26 @@ class DEMSolver:
         self.skin = skin
         self.threads = threads or numba.get_num_threads()
         self.pair_contacts = bool(pair_contacts)
-        self.outlets = np.zeros((len(outlets), 6))
-        for k, (p, nrm) in enumerate(outlets):
-            nrm = np.asarray(nrm, float)
-            self.outlets[k, :3], self.outlets[k, 3:] = p, nrm / np.linalg.norm(nrm)
+        self.outlets = np.zeros((len(outlets), 8))
+        for k, o in enumerate(outlets):
+            if len(o) not in (2, 3):
+                raise DEMError(f"outlets[{k}] = {o!r}: (point, normal) for a plane or "
+                               "(point, axis, radius) for a cylinder")
+            nrm = np.asarray(o[1], float)
+            if nrm.shape != (3,) or not np.linalg.norm(nrm) > 0:
+                raise DEMError(f"outlets[{k}]: normal/axis {o[1]!r} must be a nonzero 3-vector")
+            self.outlets[k, 1:4], self.outlets[k, 4:7] = o[0], nrm / np.linalg.norm(nrm)
+            if len(o) == 3:
+                if not o[2] > 0:
+                    raise DEMError(f"outlets[{k}]: cylinder radius {o[2]!r} must be > 0 (m)")
+                self.outlets[k, 0], self.outlets[k, 7] = 1.0, o[2]
         self.geom = self.walls.arrays()
         self.P, self.Pi, self.C, self.Ci = self.geom[:4]
         self.tstart = np.zeros(1, dtype=np.int64)
         self.tlist = np.zeros(0, dtype=np.int64)
         self.near = np.zeros(0, dtype=np.int64)
         self.t = 0.0
+        self._dt = 0.0
         self.step_count = 0
         self.removed = 0
         self.rebuilds = 0
@@ -207,7 +237,10 @@ class DEMSolver:
         alive = ps.alive[:n]
         self.removed += int(n - np.count_nonzero(alive))
         rmax = float(ps.radius[:n][alive].max()) if np.any(alive) else 0.0
-        skin = self.skin if self.skin is not None else 0.2 * rmax
+        skin = self.skin
+        if skin is None:  # fast dilute flows: a rebuild every ~10 steps, not every step
+            vmax = float(np.sqrt((ps.v[:n][alive] ** 2).sum(axis=1).max())) if rmax > 0 else 0.0
+            skin = min(max(0.2 * rmax, 20.0 * vmax * self._dt), 2.0 * rmax)
         self._skin = skin
         if np.any(alive):
             lo, inv, dims = grid.grid_geometry(ps.x[:n][alive], ps.radius[:n][alive],
@@ -257,6 +290,7 @@ class DEMSolver:
         if n_steps <= 0:
             return
         self.check_dt(dt, force)
+        self._dt = dt
         ps = self.particles
         has_ext = external is not None
         n = ps.n

@@ -7,8 +7,9 @@ its wall contacts in ``MAX_WALL_CONTACTS`` slots (feature id, tangential and rol
 and the impact record under way), so wall history moves with the particle at reordering.
 
 A contact starts when the overlap becomes positive: its time, position, normal and tangential
-impact speed are recorded; it ends when the overlap vanishes: the maximum normal force and the
-duration complete the record.
+impact speed are recorded; it ends when the overlap vanishes: the maximum normal force, the
+duration and the normal impulse (the time integral of the normal force, from which the mean
+collision pressure on an area follows) complete the record.
 """
 
 from __future__ import annotations
@@ -23,10 +24,11 @@ from .errors import DEMError
 
 MAX_WALL_CONTACTS = 6
 # slot info columns
-I_T0, I_X, I_Y, I_Z, I_VN, I_VT, I_FMAX, I_TAG = range(8)
-N_INFO = 8
+I_T0, I_X, I_Y, I_Z, I_VN, I_VT, I_FMAX, I_TAG, I_JN = range(9)
+N_INFO = 9
 # record columns
-RECORD_COLUMNS = ("t", "x", "y", "z", "tag", "vn", "vt", "fmax", "duration", "gid", "feature")
+RECORD_COLUMNS = ("t", "x", "y", "z", "tag", "vn", "vt", "fmax", "duration", "gid", "feature",
+                  "impulse")
 N_RECORD = len(RECORD_COLUMNS)
 
 
@@ -256,6 +258,7 @@ def _wall_contact(i, f, tag, mat_w, nx, ny, nz, delta, x, v, omega, radius, mass
         winfo[i, s, I_VT] = np.sqrt(tx * tx + ty * ty + tz * tz)
         winfo[i, s, I_FMAX] = 0.0
         winfo[i, s, I_TAG] = tag
+        winfo[i, s, I_JN] = 0.0
     h = whist[i, row]
     fx, fy, fz, fn, h[0], h[1], h[2] = hertz_mindlin(
         nx, ny, nz, delta, vx, vy, vz, R, mass[i], pairs[a, mat_w, E_STAR], pairs[a, mat_w, G_STAR],
@@ -280,6 +283,7 @@ def _wall_contact(i, f, tag, mat_w, nx, ny, nz, delta, x, v, omega, radius, mass
         return np.int64(0)
     if fn > winfo[i, s, I_FMAX]:
         winfo[i, s, I_FMAX] = fn
+    winfo[i, s, I_JN] += fn * dt
     return np.int64(1) << np.int64(s)
 
 
@@ -424,6 +428,7 @@ def _close(i, s, t, gid, wfeat, whist, winfo, ended):
     e[8] = t - winfo[i, s, I_T0]
     e[9] = gid[i]
     e[10] = wfeat[i, s]
+    e[11] = winfo[i, s, I_JN]
     wfeat[i, s] = -1
     for c in range(6):
         whist[i, s, c] = 0.0

@@ -36,6 +36,10 @@ class VelocityInlet:
     ``cosine`` (1 - cos(pi t/T))/2 or ``linear`` t/T.  With a turbulence model the inlet k and ε
     come from ``turbulence_intensity`` I and ``turbulence_length`` ℓ (default 0.07 x the
     hydraulic diameter: the inlet length in 2D, 4A/P in 3D): k = 3/2 (I U)², ε = C_μ^¾ k^{3/2}/ℓ.
+    ``rim``: who sets the velocity on the inlet's edge where it meets a wall: ``wall`` (u = 0
+    there: the discrete inflow falls short of velocity x area by about h/R, 10-15 % on a coarse
+    pipe) or ``inlet`` (the inlet's value: a uniform inlet then passes exactly velocity x area,
+    as a finite-volume face would).
     """
 
     profile: str = "uniform"
@@ -47,8 +51,10 @@ class VelocityInlet:
     ramp: str = "cosine"
     turbulence_intensity: float = 0.05
     turbulence_length: float = 0.0
+    rim: str = "wall"
 
     def __post_init__(self):
+        require(self.rim in ("wall", "inlet"), "rim", self.rim, "'wall' or 'inlet'")
         require(0 < self.turbulence_intensity <= 1, "turbulence_intensity",
                 self.turbulence_intensity, "in (0, 1] (u'/U; used with a turbulence model)")
         require(self.turbulence_length >= 0, "turbulence_length", self.turbulence_length,
@@ -209,7 +215,7 @@ class BoundaryConditions:
         self.inlet_facets: list[tuple[str, VelocityInlet, np.ndarray]] = []
         self.u_tau = None  # friction velocity on wall-function walls (set by the k-ε model)
         self.wall_functions: list[tuple[str, WallFunction, np.ndarray]] = []
-        inlet_bcs, wall_bcs = [], []
+        inlet_bcs, wall_bcs, rim_bcs = [], [], []
         for name, spec in specs.items():
             tag = tag_names[name]
             facets = facet_tags.indices[facet_tags.values == tag]
@@ -218,7 +224,8 @@ class BoundaryConditions:
                 g = dx.dolfinx.fem.Function(V, name=f"inlet_{name}")
                 dofs = dx.dolfinx.fem.locate_dofs_topological((W.sub(0), V), fdim, facets)
                 self._inlets.append(self._inlet(name, spec, g, dofs[1], geom, facets))
-                inlet_bcs.append(dx.dolfinx.fem.dirichletbc(g, dofs, W.sub(0)))
+                (rim_bcs if spec.rim == "inlet" else inlet_bcs).append(
+                    dx.dolfinx.fem.dirichletbc(g, dofs, W.sub(0)))
             elif isinstance(spec, NoSlip):
                 g = dx.dolfinx.fem.Function(V, name=f"wall_{name}")
                 dofs = dx.dolfinx.fem.locate_dofs_topological((W.sub(0), V), fdim, facets)
@@ -252,8 +259,9 @@ class BoundaryConditions:
                     self.natural = term if self.natural is None else self.natural + term
             else:  # pragma: no cover - specs are typed
                 raise FluidError(f"boundary '{name}': unknown condition {spec!r}")
-        # walls after inlets: set_bc applies in order, so a corner dof shared by both gets u = 0
-        self.bcs = inlet_bcs + wall_bcs
+        # set_bc applies in order: a dof shared by an inlet and a wall gets u = 0, unless the
+        # inlet owns its rim
+        self.bcs = inlet_bcs + wall_bcs + rim_bcs
 
     @staticmethod
     def _check_names(comm, facet_tags, tag_names, specs):

@@ -62,6 +62,7 @@ class SolveStats:
     newton_iterations: int = 0
     linear_iterations: int = 0
     wall_s: float = 0.0
+    jacobian_retries: int = 0  # lagged-Jacobian steps redone with fresh Jacobians
     history: list = field(default_factory=list)
 
 
@@ -240,6 +241,8 @@ class FluidSolver:
         self._force_phi = fem.Function(W)
         self._force_form = None
         self._force_tag = None
+        self._flux_forms: dict = {}
+        self._jacobian_key = None
         if params.turbulence != "none":
             self.turbulence = self._turbulence_model(u, a)
         self._setup_snes()
@@ -381,6 +384,14 @@ class FluidSolver:
         dx.assemble_matrix(A, self.J_form, self.bcs)
 
     # --- solving ----------------------------------------------------------------------------------
+    def _set_lag(self, lag: int) -> None:
+        """Jacobian/preconditioner lag through the options database (petsc4py 3.18-3.25 have no
+        setter for it)."""
+        opts = PETSc.Options()
+        for k in ("snes_lag_jacobian", "snes_lag_preconditioner"):
+            opts[self.options_prefix + k] = lag
+        self.snes.setFromOptions()
+
     def _solve(self):
         dx.set_bc(self.x, self.bcs)
         self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
@@ -437,12 +448,32 @@ class FluidSolver:
             self.w.x.array[:] = (1 + om) * self.w_n.x.array - om * self.w_nm1.x.array
         self.t += dt
         self.bc.update(self.t)
+        # a lagged Jacobian is only good for the dt and BDF weights it was built with
+        key = (dt, *coeffs)
+        fresh = self.params.solver.jacobian_lag > 1 and key != self._jacobian_key
+        if fresh:
+            self._set_lag(1)
+        self._jacobian_key = key
+        guess = self.w.x.array.copy()
         try:
-            its = self._solve()
+            try:
+                its = self._solve()
+            except FluidError:
+                if self.params.solver.jacobian_lag == 1 or fresh:
+                    raise
+                # modified Newton failed on its stale Jacobian: once more with fresh ones
+                fresh = True
+                self._set_lag(1)
+                self.w.x.array[:] = guess
+                its = self._solve()
+                self.stats.jacobian_retries += 1
         except FluidError:  # leave the last good state, so that a caller can retry (smaller dt)
             self.t -= dt
             self.w.x.array[:] = self.w_n.x.array
             raise
+        finally:
+            if fresh:
+                self._set_lag(self.params.solver.jacobian_lag)
         self.w_nm1.x.array[:] = self.w_n.x.array
         self.w_n.x.array[:] = self.w.x.array
         if self.turbulence is not None:  # segregated: k and ε on the new velocity, then μ_t
@@ -529,6 +560,20 @@ class FluidSolver:
         return self.W.dofmap.index_map.size_global * self.W.dofmap.index_map_bs
 
     # --- post-processing --------------------------------------------------------------------------
+    def flux(self, boundary: str, facet_tags, facet_names) -> float:
+        """Outward volume flux of the fluid phase through a tagged boundary, ∫ α_f u·n dA (m³/s;
+        m²/s in 2D)."""
+        if boundary not in facet_names:
+            raise FluidError(f"probes.fluxes: {boundary!r} is not a boundary tag; the mesh has "
+                             f"{sorted(facet_names)}")
+        tag = facet_names[boundary]
+        if tag not in self._flux_forms:
+            u, _ = ufl.split(self.w)
+            ds = ufl.Measure("ds", domain=self.msh, subdomain_data=facet_tags)(tag)
+            self._flux_forms[tag] = dx.form(self._alpha_form * ufl.dot(u, ufl.FacetNormal(self.msh))
+                                            * ds)
+        return self.comm.allreduce(fem.assemble_scalar(self._flux_forms[tag]), op=dx.MPI.SUM)
+
     def force(self, boundary: str, facet_tags, facet_names) -> np.ndarray:
         """Force of the fluid on the tagged boundary (N; N/m in 2D), as the reaction of the
         momentum residual: F_i = -R(u, p; φ_i) with φ_i = e_i on the boundary's velocity dofs and 0

@@ -155,3 +155,24 @@ def test_backflow_stabilisation_acts_only_where_flow_enters(comm):
     q0 = comm.allreduce(float(U0[:, 0].sum()), op=dx.MPI.SUM)
     q1 = comm.allreduce(float(U1[:, 0].sum()), op=dx.MPI.SUM)
     assert q1 < 0.99 * q0
+
+
+@pytest.mark.parametrize("rim", ["wall", "inlet"])
+def test_inlet_rim_decides_the_inflow_and_the_fluxes_balance(comm, rim):
+    """A uniform inlet of 1 m/s on the 0.5 x 0.5 face of a box (4 cells across, walls around):
+    owning its rim, the inlet passes exactly U A = 0.25 m³/s; leaving the rim to the walls, it
+    passes what the 3 x 3 interior nodes carry, each its hat function's integral h² (h = 1/8):
+    9 h² = 0.5625 U A, a loss of 44 % on this coarse face.  The outflow
+    equals the inflow to the solver tolerance: a constant pressure test function sees no PSPG."""
+    tm = box(comm, [0.0, 0.0, 0.0], [1.0, 0.5, 0.5], [4, 4, 4])
+    specs = {k: ff.NoSlip() for k in tm.facet_names}
+    specs["xmin"] = ff.VelocityInlet(velocity=1.0, rim=rim)
+    specs["xmax"] = ff.Outlet()
+    params = ff.FluidParams(density=1.0, viscosity=0.1, element="P1-P1", dt=0.1,
+                            solver=ff.SolverOptions(rtol=1e-12))
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, specs)
+    s.step()
+    q_in = -s.flux("xmin", tm.facet_tags, tm.facet_names)
+    q_out = s.flux("xmax", tm.facet_tags, tm.facet_names)
+    assert q_in == pytest.approx(0.25 if rim == "inlet" else 0.25 * 0.5625, rel=1e-10)
+    assert q_out == pytest.approx(q_in, rel=1e-8)

@@ -187,3 +187,28 @@ def test_gmsh_surface_groups_become_tagged_walls(tmp_path):
     assert s.particles.v[0, 2] == pytest.approx(s_pl.particles.v[0, 2], rel=1e-9)
     with pytest.raises(Exception, match="no such file"):
         read_gmsh(str(tmp_path / "missing.msh"))
+
+
+def test_impact_record_carries_the_normal_impulse_of_the_bounce():
+    """Without gravity the wall's normal impulse is the momentum change m (v_in + v_out): the
+    record sums fn dt over the contact's steps, exactly the kicks the integrator applied."""
+    s, _ = drop(Walls().plane([0, 0, 0], [0, 0, 1], material=1, tag="workpiece"), (0, 0, 1.2 * R))
+    rec = s.impact_records()
+    m = s.particles.mass[0]
+    dp = m * (0.5 + s.particles.v[0, 2])
+    assert rec["impulse"][0] == pytest.approx(dp, rel=1e-12)
+    assert rec["impulse"][0] == pytest.approx(m * rec["vn"][0] * 1.5, rel=3e-3)  # e = 0.5
+
+
+def test_cylinder_outlet_removes_particles_leaving_its_radius():
+    """Particles moving out radially from the axis are removed when their centre passes r = 10 R;
+    the one moving along the axis stays."""
+    ps = ParticleSet()
+    ps.add([[0, 0, 0], [3 * R, 0, 0], [0, 3 * R, 0], [-3 * R, -3 * R, 0]], radius=R, density=2500,
+           v=[[0, 0, 1.0], [1.0, 0, 0], [0, 1.0, 0], [-1.0, -1.0, 0]])
+    s = DEMSolver(ps, MT, outlets=[([0, 0, -1.0], [0, 0, 2.0], 10 * R)])
+    dt = 0.05 * s.rayleigh_time()
+    s.advance(int(0.02 / dt), dt)
+    assert s.removed == 3 and s.particles.n_alive == 1
+    with pytest.raises(Exception, match="radius"):
+        DEMSolver(ParticleSet(), MT, outlets=[([0, 0, 0], [0, 0, 1], -1.0)])

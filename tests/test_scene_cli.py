@@ -29,10 +29,22 @@ def write(tmp, text, name="s.toml"):
     return path
 
 
-def test_every_committed_scene_validates():
+def test_every_committed_scene_validates(tmp_path):
+    """Scenes load; sweep files (a [sweep] section) load, and so does every case they make."""
+    import tomllib
+
+    from coupling.sweep import case_texts, load_sweep
+
     for f in sorted(os.listdir(os.path.join(ROOT, "scenes"))):
-        if f.endswith(".toml"):
-            load_scene(os.path.join(ROOT, "scenes", f))
+        if not f.endswith(".toml"):
+            continue
+        path = os.path.join(ROOT, "scenes", f)
+        if "sweep" not in tomllib.load(open(path, "rb")):
+            load_scene(path)
+            continue
+        name, base, cases = load_sweep(path)
+        for case, text in case_texts(name, base, cases).items():
+            load_scene(write(str(tmp_path), text, f"{name}_{case}.toml"))
 
 
 @pytest.mark.parametrize("old, new, words", [

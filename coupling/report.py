@@ -1,0 +1,273 @@
+"""``vansdem report RUN_DIR``: the reference study's outputs for a run of an FPP device scene
+(Ji et al. 2017, J Zhejiang Univ-Sci A 18(12):958, sections 4.1-4.4).
+
+From the run's ``summary.json``, ``history.csv``, ``impacts.npz``, ``particles/`` and its copy of
+the scene it writes, under ``RUN_DIR/report`` (or ``-o``):
+
+* ``monitor.png``: fluid speed at the monitoring points against time (the seed's Fig. 8) and the
+  inlet/outlet volume-flow balance (the seed reached 0.0015 %);
+* ``contacts.png``: the contact points on the workpiece (Figs. 12-13), with a second run's
+  (``--overlay``, e.g. the inlets rotated by 60 degrees) on top, and the uniformity number: the
+  coefficient of variation of the contact counts over 5 x 12 equal-area annular sectors, beside
+  its Poisson floor sqrt(60 / N) (what N random contacts would give);
+* ``collisions.png``: collision speed, collision pressure and R* = v p at the 14 sample points
+  on three radii (Figs. 15-18) and over whole rings at the same radii;
+* ``particles.png``: the particles of the last output coloured by speed, top view (Figs. 9, 11);
+* ``report.md`` and ``report.json``: the numbers, including the particles carried out of the
+  passage per second and the mean outlet velocity (Fig. 14).
+
+Statistics are taken over the particle phase (after the fluid spin-up) to the end of the run.
+"""
+
+from __future__ import annotations
+
+import csv
+import glob
+import json
+import math
+import os
+import tomllib
+
+import numpy as np
+
+from meshes import device
+
+from . import postprocess as pp
+from .errors import CouplingError
+
+RINGS, SECTORS = 5, 12
+
+
+def _history(path: str) -> dict:
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise CouplingError(f"{path}: no rows")
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+class Run:
+    """What a report needs of one run directory."""
+
+    def __init__(self, run_dir: str):
+        self.dir = run_dir
+        need = ["summary.json", "history.csv", "impacts.npz", "scene.toml"]
+        missing = [f for f in need if not os.path.exists(os.path.join(run_dir, f))]
+        if missing:
+            raise CouplingError(f"report: {run_dir} lacks {missing}; is it the output directory "
+                                "of a finished coupled run (vansdem run SCENE -o DIR)?")
+        with open(os.path.join(run_dir, "summary.json")) as f:
+            self.summary = json.load(f)
+        with open(os.path.join(run_dir, "scene.toml"), "rb") as f:
+            self.scene = tomllib.load(f)
+        mesh = self.scene.get("mesh", {})
+        if mesh.get("generator") != "fpp":
+            raise CouplingError(f"report: {run_dir} is not a run of the FPP device "
+                                f"(mesh.generator = {mesh.get('generator')!r}, expected 'fpp')")
+        self.device = device.check({k: v for k, v in mesh.get("params", {}).items()})
+        self.t_from = float(self.scene.get("coupling", {}).get("spinup_time", 0.0))
+        self.t_end = float(self.summary["end_time"])
+        self.duration = self.t_end - self.t_from
+        self.hist = _history(os.path.join(run_dir, "history.csv"))
+        self.impacts = pp.load_impacts(os.path.join(run_dir, "impacts.npz"), "workpiece",
+                                       self.t_from)
+        self.viscosity = float(self.scene["fluid"]["viscosity"])
+        self.label = (f"D = {self.device['inlet_diameter'] * 1e3:g} mm, "
+                      f"rotation {self.device['rotation']:g} deg, mu = {self.viscosity:g} Pa s")
+
+
+def analyse(run: Run, overlay: Run | None = None) -> dict:
+    """The report's numbers for ``run`` (and the union of its contacts with ``overlay``'s)."""
+    rec, h = run.impacts, run.hist
+    out: dict = {"run": os.path.abspath(run.dir), "label": run.label,
+                 "window_s": [run.t_from, run.t_end], "workpiece_contacts": int(len(rec["t"]))}
+    # volume-flow balance over the particle phase: inlets against the outlet (the seed's
+    # measure), and over every boundary the scene lists (walls too: the discrete wall flux)
+    q_in = sum(-h[k] for k in h if k.startswith("Q_inlet"))
+    if "Q_outlet" in h and np.any(q_in):
+        sel = h["t"] > run.t_from
+        rel = np.abs(q_in[sel] - h["Q_outlet"][sel]) / np.abs(q_in[sel])
+        out["flow_balance_rel"] = {"last": float(rel[-1]), "max": float(rel.max())}
+        if "Q_net" in h:
+            out["flow_balance_all_boundaries_rel"] = float(
+                np.max(np.abs(h["Q_net"][sel]) / np.abs(q_in[sel])))
+        out["inflow_m3_s"] = float(q_in[-1])
+    if "Q_outlet" in h:
+        area = 2 * math.pi * device.R_W * run.device["gap_outer"]
+        out["outlet_mean_velocity_m_s"] = float(h["Q_outlet"][-1] / area)
+    if "removed" in h:
+        sel = h["t"] >= run.t_from + 0.5 * run.duration  # the second half: after the transit
+        if sel.sum() >= 2:
+            t, n = h["t"][sel], h["removed"][sel]
+            out["particles_out_per_s"] = float((n[-1] - n[0]) / (t[-1] - t[0]))
+        out["particles_out_total"] = int(h["removed"][-1])
+    # contacts
+    R = device.R_W
+    out["uniformity_cov"] = pp.uniformity(rec["x"], rec["y"], R, RINGS, SECTORS)
+    n = len(rec["x"])
+    out["uniformity_poisson_floor"] = math.sqrt(RINGS * SECTORS / n) if n else float("nan")
+    if overlay is not None:
+        o = overlay.impacts
+        x, y = np.concatenate([rec["x"], o["x"]]), np.concatenate([rec["y"], o["y"]])
+        out["overlay"] = os.path.abspath(overlay.dir)
+        out["overlay_label"] = overlay.label
+        out["uniformity_cov_overlaid"] = pp.uniformity(x, y, R, RINGS, SECTORS)
+        out["uniformity_poisson_floor_overlaid"] = (math.sqrt(RINGS * SECTORS / len(x))
+                                                   if len(x) else float("nan"))
+    centres = device.sample_points()
+    pts = pp.sample_point_stats(rec, centres, device.SAMPLE_RADIUS, run.duration)
+    rings = pp.ring_stats(rec, centres[0, :, 0], 2 * device.SAMPLE_RADIUS, run.duration)
+    out["sample_radius_m"] = centres[0, :, 0].tolist()
+    out["sample_points"] = {k: v.tolist() for k, v in pts.items()}
+    out["rings"] = {k: v.tolist() for k, v in rings.items()}
+    out["monitor_speed_m_s"] = {k: float(h[k][-1]) for k in h if k[0] == "U" and k[1:].isdigit()}
+    return out
+
+
+def _last_particles(run_dir: str) -> dict | None:
+    files = sorted(glob.glob(os.path.join(run_dir, "particles", "particles_*.vtk")))
+    return pp.read_particles_vtk(files[-1]) if files else None
+
+
+def plot(run: Run, res: dict, outdir: str, overlay: Run | None = None) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    h = run.hist
+    # monitoring points and flow balance
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    for k in sorted(k for k in h if k[0] == "U" and k[1:].isdigit()):
+        ax[0].plot(h["t"] * 1e3, h[k], label=f"point {k[1:]}")
+    ax[0].axvline(run.t_from * 1e3, color="0.6", ls=":", label="particles start")
+    ax[0].set(xlabel="t (ms)", ylabel="|u| (m/s)", title="monitoring points")
+    ax[0].legend(fontsize=8)
+    q_in = sum(-h[k] for k in h if k.startswith("Q_inlet"))
+    if "Q_outlet" in h and np.any(q_in):
+        ax[1].semilogy(h["t"] * 1e3, np.abs(q_in - h["Q_outlet"]) / np.abs(q_in) * 100,
+                       label="inlets - outlet")
+        if "Q_net" in h:
+            ax[1].semilogy(h["t"] * 1e3, np.abs(h["Q_net"]) / np.abs(q_in) * 100 + 1e-16,
+                           label="all boundaries")
+        ax[1].set(xlabel="t (ms)", ylabel="imbalance / inflow (%)", title="volume-flow balance")
+        ax[1].legend(fontsize=8)
+    fig.tight_layout()
+    files.append(os.path.join(outdir, "monitor.png"))
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+
+    # contact map
+    fig, ax = plt.subplots(figsize=(5.6, 5.6))
+    rec = run.impacts
+    ax.scatter(rec["x"] * 1e3, rec["y"] * 1e3, s=2, c="C0", label=run.label)
+    if overlay is not None:
+        o = overlay.impacts
+        ax.scatter(o["x"] * 1e3, o["y"] * 1e3, s=2, c="C3", label=overlay.label)
+    th = np.linspace(0, 2 * np.pi, 200)
+    for r in (device.R_C, device.R_W):
+        ax.plot(r * 1e3 * np.cos(th), r * 1e3 * np.sin(th), "k-", lw=0.6)
+    sp = device.sample_points()
+    ax.plot(sp[..., 0].ravel() * 1e3, sp[..., 1].ravel() * 1e3, "k+", ms=4, label="sample points")
+    cov = res["uniformity_cov_overlaid"] if overlay is not None else res["uniformity_cov"]
+    floor = (res["uniformity_poisson_floor_overlaid"] if overlay is not None
+             else res["uniformity_poisson_floor"])
+    ax.set(xlabel="x (mm)", ylabel="y (mm)", aspect="equal",
+           title=f"workpiece contacts: CoV {cov:.3f} (Poisson floor {floor:.3f})")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    files.append(os.path.join(outdir, "contacts.png"))
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+
+    # collisions along the radius
+    r_mm = np.asarray(res["sample_radius_m"]) * 1e3
+    fig, ax = plt.subplots(1, 3, figsize=(12, 3.6))
+    pts, rings = res["sample_points"], res["rings"]
+    for a, key, lab in zip(ax, ("speed", "pressure", "removal"),
+                           ("collision speed (m/s)", "collision pressure (Pa)", "R* = v p")):
+        P = np.asarray(pts[key], float)
+        for c in range(P.shape[0]):
+            a.plot(r_mm, P[c], "o", ms=3, alpha=0.6, label=f"sample points, radius {c + 1}")
+        a.plot(r_mm, rings[key], "k-", label="rings (azimuthal mean)")
+        a.axvline(device.R_C * 1e3, color="0.6", ls=":")
+        a.set(xlabel="r (mm)", ylabel=lab)
+    ax[0].legend(fontsize=7)
+    fig.suptitle(run.label, fontsize=9)
+    fig.tight_layout()
+    files.append(os.path.join(outdir, "collisions.png"))
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+
+    # particle snapshot
+    d = _last_particles(run.dir)
+    if d is not None and len(d.get("x", [])):
+        X = np.atleast_2d(d["x"])
+        sp_ = np.linalg.norm(np.atleast_2d(d["velocity"]), axis=1)
+        fig, ax = plt.subplots(figsize=(6, 5.2))
+        sc = ax.scatter(X[:, 0] * 1e3, X[:, 1] * 1e3, c=sp_, s=2, cmap="jet")
+        for r in (device.R_C, device.R_W):
+            ax.plot(r * 1e3 * np.cos(th), r * 1e3 * np.sin(th), "k-", lw=0.6)
+        fig.colorbar(sc, label="particle speed (m/s)")
+        ax.set(xlabel="x (mm)", ylabel="y (mm)", aspect="equal",
+               title=f"particles at t = {run.t_end * 1e3:.3g} ms ({len(X)})")
+        fig.tight_layout()
+        files.append(os.path.join(outdir, "particles.png"))
+        fig.savefig(files[-1], dpi=120)
+        plt.close(fig)
+    return files
+
+
+def _fmt(v) -> str:
+    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
+
+
+def markdown(res: dict, files: list[str]) -> str:
+    lines = [f"# FPP device run: {res['label']}", "",
+             f"Run `{res['run']}`; statistics over t = {res['window_s'][0]:.4g} ... "
+             f"{res['window_s'][1]:.4g} s (after the fluid spin-up).", "",
+             "| quantity | value |", "|---|---|"]
+    fb = res.get("flow_balance_rel", {})
+    rows = [("inflow (m³/s)", res.get("inflow_m3_s")),
+            ("inlets - outlet imbalance, last step (%)", fb.get("last", float("nan")) * 100),
+            ("inlets - outlet imbalance, worst step (%)", fb.get("max", float("nan")) * 100),
+            ("imbalance over all listed boundaries, worst (%)",
+             res.get("flow_balance_all_boundaries_rel", float("nan")) * 100),
+            ("outlet mean velocity (m/s)", res.get("outlet_mean_velocity_m_s")),
+            ("particles carried out (total)", res.get("particles_out_total")),
+            ("particles carried out per second (second half)", res.get("particles_out_per_s")),
+            ("contacts on the workpiece", res["workpiece_contacts"]),
+            ("contact uniformity CoV (5 x 12 sectors)", res["uniformity_cov"]),
+            ("  its Poisson floor sqrt(60/N)", res["uniformity_poisson_floor"])]
+    if "uniformity_cov_overlaid" in res:
+        rows += [(f"CoV with {res['overlay_label']} overlaid", res["uniformity_cov_overlaid"]),
+                 ("  its Poisson floor", res["uniformity_poisson_floor_overlaid"])]
+    lines += [f"| {k} | {_fmt(v)} |" for k, v in rows]
+    lines += ["", "Collision speed, pressure and R* = v p by radius (rings of 2 mm width):", "",
+              "| r (mm) | contacts | speed (m/s) | v_n (m/s) | pressure (Pa) | R* |",
+              "|---|---|---|---|---|---|"]
+    rg = res["rings"]
+    for i, r in enumerate(res["sample_radius_m"]):
+        lines.append(f"| {r * 1e3:.1f} | {int(rg['count'][i])} | {_fmt(rg['speed'][i])} | "
+                     f"{_fmt(rg['vn'][i])} | {_fmt(rg['pressure'][i])} | "
+                     f"{_fmt(rg['removal'][i])} |")
+    lines += [""] + [f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in files]
+    return "\n".join(lines) + "\n"
+
+
+def report(run_dir: str, overlay_dir: str | None = None, out: str | None = None) -> dict:
+    """Analyse a run (and an overlay run), write PNGs, report.md and report.json; returns the
+    numbers."""
+    from fem_fluid.io import write_atomic, write_json_atomic
+
+    run = Run(run_dir)
+    overlay = Run(overlay_dir) if overlay_dir else None
+    outdir = out or os.path.join(run_dir, "report")
+    os.makedirs(outdir, exist_ok=True)
+    res = analyse(run, overlay)
+    files = plot(run, res, outdir, overlay)
+    write_json_atomic(os.path.join(outdir, "report.json"), res)
+    write_atomic(os.path.join(outdir, "report.md"), markdown(res, files))
+    res["files"] = files + [os.path.join(outdir, "report.md"), os.path.join(outdir, "report.json")]
+    return res

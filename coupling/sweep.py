@@ -1,0 +1,363 @@
+"""``vansdem sweep SWEEP.toml``: run the cases of one of the reference study's tables and build
+one report that sets each of the seed's conclusions beside vansdem's numbers.
+
+A sweep file names a base scene and its cases, each a set of changes to the base by dotted key::
+
+    [sweep]
+    name = "fpp_table3"
+    base = "fpp_default.toml"          # relative to the sweep file
+    [[case]]
+    name = "mu_0.005"
+    set = { "fluid.viscosity" = 0.005 }
+    overlay = ""                        # a case whose contacts are overlaid (Table 2's 60 degrees)
+
+Each case runs into ``OUTPUT/<case>`` (``OUTPUT`` = ``results/<name>`` or ``-o``) with its own
+scene copy.  The sweep is resumable: a case whose directory holds a ``summary.json`` for the same
+scene text is skipped; one with a checkpoint of the same scene continues from it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tomllib
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import CouplingError
+from .scene import SceneError
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    changes: dict
+    overlay: str = ""
+
+
+def _key(k: str) -> str:
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else '"' + k.replace('"', '\\"') + '"'
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise SceneError(f"sweep: cannot write {v!r} as TOML")
+
+
+def dump_toml(data: dict) -> str:
+    """TOML text of a scene dictionary (tables, arrays of tables, inline values)."""
+    out: list[str] = []
+
+    def table(d: dict, path: str) -> None:
+        scalars = {k: v for k, v in d.items()
+                   if not isinstance(v, dict) and not (isinstance(v, list) and v
+                                                       and all(isinstance(x, dict) for x in v))}
+        if path and (scalars or not d):
+            out.append(f"\n[{path}]")
+        for k, v in scalars.items():
+            out.append(f"{_key(k)} = {_toml_value(v)}")
+        for k, v in d.items():
+            sub = f"{path}.{_key(k)}" if path else _key(k)
+            if isinstance(v, dict):
+                table(v, sub)
+            elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+                for x in v:
+                    out.append(f"\n[[{sub}]]")
+                    for kk, vv in x.items():
+                        out.append(f"{_key(kk)} = {_toml_value(vv)}")
+
+    table(data, "")
+    return "\n".join(out).lstrip("\n") + "\n"
+
+
+def apply_changes(base: dict, changes: dict, where: str) -> dict:
+    """A deep copy of ``base`` with each dotted key of ``changes`` set (the key must exist, so
+    that a typo cannot silently add an unused setting)."""
+    import copy
+
+    d = copy.deepcopy(base)
+    for key, value in changes.items():
+        parts = key.split(".")
+        node = d
+        for i, p in enumerate(parts[:-1]):
+            if not isinstance(node, dict) or p not in node:
+                raise SceneError(f"{where}.set.{key}: the base scene has no {'.'.join(parts[:i + 1])}")
+            node = node[p]
+        if not isinstance(node, dict) or parts[-1] not in node:
+            raise SceneError(f"{where}.set.{key}: the base scene has no such key")
+        node[parts[-1]] = value
+    return d
+
+
+def load_sweep(path: str):
+    """(name, base dictionary, cases) of a sweep file; errors name the key."""
+    if not os.path.isfile(path):
+        raise SceneError(f"sweep file {path!r}: no such file")
+    with open(path, "rb") as f:
+        try:
+            data = tomllib.load(f)
+        except tomllib.TOMLDecodeError as e:
+            raise SceneError(f"{path}: not valid TOML: {e}") from None
+    unknown = set(data) - {"sweep", "case"}
+    if unknown:
+        raise SceneError(f"{sorted(unknown)}: unknown section(s) of a sweep file; allowed: sweep, case")
+    sw = data.get("sweep", {})
+    for k in ("name", "base"):
+        if not isinstance(sw.get(k), str) or not sw.get(k):
+            raise SceneError(f"sweep.{k}: missing (a string)")
+    base_path = os.path.join(os.path.dirname(os.path.abspath(path)), sw["base"])
+    if not os.path.isfile(base_path):
+        raise SceneError(f"sweep.base = {sw['base']!r}: no such scene file next to the sweep file")
+    with open(base_path, "rb") as f:
+        base = tomllib.load(f)
+    cases = []
+    for i, c in enumerate(data.get("case", [])):
+        where = f"case[{i}]"
+        extra = set(c) - {"name", "set", "overlay"}
+        if extra:
+            raise SceneError(f"{where}.{sorted(extra)[0]}: unknown key; allowed: name, set, overlay")
+        if not isinstance(c.get("name"), str) or not re.fullmatch(r"[A-Za-z0-9_-]+", c["name"]):
+            raise SceneError(f"{where}.name = {c.get('name')!r}: letters, digits, '-' and '_' "
+                             "(it names the case's directory and scene)")
+        cases.append(Case(c["name"], dict(c.get("set", {})), c.get("overlay", "")))
+    if not cases:
+        raise SceneError("case: the sweep has no [[case]]")
+    names = [c.name for c in cases]
+    for c in cases:
+        if c.overlay and c.overlay not in names:
+            raise SceneError(f"case {c.name!r}: overlay = {c.overlay!r} is not a case; cases: {names}")
+    return sw["name"], base, cases
+
+
+def case_texts(name: str, base: dict, cases) -> dict:
+    """The scene text of each case: the base with the case's changes and its own name."""
+    texts = {}
+    for c in cases:
+        scene = apply_changes(base, c.changes, f"case {c.name!r}")
+        scene.setdefault("scene", {})["name"] = f"{name}_{c.name}"
+        texts[c.name] = dump_toml(scene)
+    return texts
+
+
+def _finished(d: str, text: str) -> bool:
+    try:
+        with open(os.path.join(d, "scene.toml")) as f:
+            same = f.read() == text
+    except OSError:
+        return False
+    return same and os.path.exists(os.path.join(d, "summary.json"))
+
+
+def run_sweep(path: str, output: str | None = None, comm=None, log=print) -> dict:
+    """Run every unfinished case, then the reports; returns the sweep's results."""
+    from fem_fluid import _dolfinx as dx
+
+    from .report import report
+    from .run import run_scene
+    from .scene import load_scene
+
+    comm = comm or dx.MPI.COMM_WORLD
+    say = log if comm.rank == 0 else (lambda *a, **k: None)
+    name, base, cases = load_sweep(path)
+    out = output or os.path.join("results", name)
+    texts = case_texts(name, base, cases)
+    for k, c in enumerate(cases, 1):
+        d = os.path.join(out, c.name)
+        if _finished(d, texts[c.name]):
+            say(f"[vansdem] sweep {name}: case {k}/{len(cases)} {c.name}: finished before, skipped")
+            continue
+        ck = os.path.join(d, "checkpoint")
+        restart = None
+        if os.path.exists(os.path.join(ck, "manifest.json")) and os.path.exists(os.path.join(d, "scene.toml")):
+            with open(os.path.join(d, "scene.toml")) as f:
+                restart = ck if f.read() == texts[c.name] else None
+        spath = os.path.join(d, "case.toml")
+        if comm.rank == 0:
+            os.makedirs(d, exist_ok=True)
+            with open(spath, "w") as f:
+                f.write(texts[c.name])
+        comm.barrier()
+        say(f"[vansdem] sweep {name}: case {k}/{len(cases)} {c.name}"
+            + (f" (continuing from {restart})" if restart else ""))
+        run_scene(load_scene(spath), output_dir=d, comm=comm, log=log, restart=restart)
+    results = {}
+    if comm.rank == 0:
+        for c in cases:
+            d = os.path.join(out, c.name)
+            results[c.name] = report(d, os.path.join(out, c.overlay) if c.overlay else None)
+        write_sweep_report(name, out, cases, results, base)
+    return comm.bcast(results, root=0)
+
+
+# --- the seed's conclusions against the runs -------------------------------------------------------
+def _trend(x, y) -> float:
+    """Spearman rank correlation of y against x (NaN with fewer than 3 finite pairs)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 3 or np.ptp(y[ok]) == 0:
+        return float("nan")
+    rx = np.argsort(np.argsort(x[ok]))
+    ry = np.argsort(np.argsort(y[ok]))
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def _verdict(value: float, want_positive: bool, threshold: float = 0.5) -> str:
+    if not math.isfinite(value):
+        return "not measured (too few cases or contacts)"
+    ok = value >= threshold if want_positive else value <= -threshold
+    return "reproduced" if ok else "not reproduced"
+
+
+def _ring_mean(res: dict, key: str, lo: float, hi: float) -> float:
+    r = np.asarray(res["sample_radius_m"])
+    v = np.asarray(res["rings"][key], float)
+    sel = (r >= lo) & (r <= hi) & np.isfinite(v)
+    return float(v[sel].mean()) if sel.any() else float("nan")
+
+
+def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
+    """(the seed's conclusion, vansdem's number, verdict) for what these cases can test."""
+    rows = []
+    R_C = 0.04
+    mu = [float(r["viscosity"]) for r in results.values()]
+    D = [float(r["inlet_diameter"]) for r in results.values()]
+    res = list(results.values())
+    core = [r["monitor_speed_m_s"].get("U1", np.nan) / max(r["monitor_speed_m_s"].get("U2", np.nan), 1e-30)
+            for r in res]
+    c = float(np.nanmax(core)) if np.isfinite(core).any() else float("nan")
+    rows.append(("a low-velocity core at the centre (Rankine vortex core)",
+                 f"fluid speed on the axis / at r = 20 mm (5 mm above the workpiece): "
+                 f"{', '.join(f'{v:.2f}' for v in core)}",
+                 "not measured" if not math.isfinite(c) else
+                 ("reproduced" if c < 1.0 else "not reproduced")))
+    if len(set(mu)) >= 3:
+        out = [r.get("particles_out_per_s", np.nan) for r in res]
+        t = _trend(mu, out)
+        rows.append(("higher viscosity carries more particles out of the passage",
+                     f"Spearman rank correlation of particles out per s with mu: {t:.2f}",
+                     _verdict(t, True)))
+        uo = [r.get("outlet_mean_velocity_m_s", np.nan) for r in res]
+        t = _trend(mu, uo)
+        rows.append(("the outlet fluid velocity falls with viscosity",
+                     f"rank correlation of the mean outlet velocity with mu: {t:.2f}", _verdict(t, False)))
+        for key, what in (("speed", "collision velocity"), ("pressure", "collision pressure")):
+            t_in = _trend(mu, [_ring_mean(r, key, 0.0, R_C) for r in res])
+            t_out = _trend(mu, [_ring_mean(r, key, 0.05, 0.1) for r in res])
+            rows.append((f"in the impact zone (r < 40 mm) the {what} rises with viscosity",
+                         f"rank correlation with mu: {t_in:.2f}", _verdict(t_in, True)))
+            rows.append((f"where the flow runs parallel to the wall (r > 50 mm) the {what} falls "
+                         "with viscosity", f"rank correlation with mu: {t_out:.2f}",
+                         _verdict(t_out, False)))
+        spread = []
+        for r in res:
+            v = np.asarray(r["rings"]["removal"], float)
+            v = v[np.isfinite(v) & (v > 0)]
+            spread.append(v.max() / v.min() if len(v) >= 2 else np.nan)
+        t = _trend(mu, spread)
+        rows.append(("low viscosity gives more uniform removal (max/min of R* grows with mu)",
+                     f"rank correlation of max/min R* over the rings with mu: {t:.2f}",
+                     _verdict(t, True)))
+    overl = {d: r["uniformity_cov_overlaid"] for d, r in zip(D, res) if "uniformity_cov_overlaid" in r}
+    if len(overl) >= 2:
+        best = min(overl, key=lambda k: overl[k] if math.isfinite(overl[k]) else np.inf)
+        rows.append(("with the 60 degree rotation overlaid the contact uniformity is best at D = 20 mm",
+                     "CoV overlaid: " + ", ".join(f"D {k * 1e3:g} mm {v:.3f}" for k, v in sorted(overl.items())),
+                     "reproduced" if abs(best - 0.02) < 1e-6 else f"not reproduced (best at {best * 1e3:g} mm)"))
+    rows.append(("radial texture in the particle trajectories",
+                 "qualitative: see each case's particles.png", "not measured (no number defined)"))
+    return rows
+
+
+def write_sweep_report(name: str, out: str, cases, results: dict, base: dict) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fem_fluid.io import write_atomic, write_json_atomic
+
+    from .report import Run
+
+    for c in cases:  # what the conclusions compare across cases
+        run = Run(os.path.join(out, c.name))
+        results[c.name]["viscosity"] = run.viscosity
+        results[c.name]["inlet_diameter"] = run.device["inlet_diameter"]
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    for c in cases:
+        r = results[c.name]
+        rr = np.asarray(r["sample_radius_m"]) * 1e3
+        for a, key in zip(ax, ("speed", "pressure", "removal")):
+            a.plot(rr, r["rings"][key], "o-", ms=3, label=c.name)
+    for a, lab in zip(ax, ("collision speed (m/s)", "collision pressure (Pa)", "R* = v p")):
+        a.set(xlabel="r (mm)", ylabel=lab)
+        a.axvline(40, color="0.6", ls=":")
+    ax[0].legend(fontsize=7)
+    fig.tight_layout()
+    figs = [os.path.join(out, "collisions_by_case.png")]
+    fig.savefig(figs[-1], dpi=120)
+    plt.close(fig)
+    mu = [results[c.name]["viscosity"] for c in cases]
+    if len(set(mu)) >= 2:
+        fig, ax = plt.subplots(figsize=(5.5, 3.8))
+        ax.plot(mu, [results[c.name].get("particles_out_per_s", np.nan) for c in cases], "o-",
+                label="particles out per s")
+        ax.set(xlabel="viscosity (Pa s)", ylabel="particles out per s")
+        ax2 = ax.twinx()
+        ax2.plot(mu, [results[c.name].get("outlet_mean_velocity_m_s", np.nan) for c in cases],
+                 "s--", color="C1", label="outlet velocity")
+        ax2.set(ylabel="mean outlet velocity (m/s)")
+        fig.legend(fontsize=8, loc="upper center")
+        fig.tight_layout()
+        figs.append(os.path.join(out, "outlet_by_viscosity.png"))
+        fig.savefig(figs[-1], dpi=120)
+        plt.close(fig)
+    rows = conclusions(cases, results, base)
+    lines = [f"# Sweep {name}", "", "| case | contacts | CoV | CoV overlaid | out per s | "
+             "outlet velocity (m/s) | inlets-outlet imbalance (%) | report |", "|---|---|---|---|---|---|---|---|"]
+    for c in cases:
+        r = results[c.name]
+        fmt = lambda v: "n/a" if v is None or not math.isfinite(v) else f"{v:.4g}"  # noqa: E731
+        lines.append(f"| {c.name} | {r['workpiece_contacts']} | {fmt(r['uniformity_cov'])} | "
+                     f"{fmt(r.get('uniformity_cov_overlaid', float('nan')))} | "
+                     f"{fmt(r.get('particles_out_per_s', float('nan')))} | "
+                     f"{fmt(r.get('outlet_mean_velocity_m_s', float('nan')))} | "
+                     f"{fmt(r.get('flow_balance_rel', {}).get('max', float('nan')) * 100)} | "
+                     f"[{c.name}]({c.name}/report/report.md) |")
+    lines += ["", "## The seed's conclusions against these runs", "",
+              "| the seed (Ji et al. 2017) | vansdem | verdict |", "|---|---|---|"]
+    lines += [f"| {a} | {b} | {v} |" for a, b, v in rows]
+    lines += [""] + [f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in figs]
+    path = os.path.join(out, "report.md")
+    write_atomic(path, "\n".join(lines) + "\n")
+    write_json_atomic(os.path.join(out, "report.json"),
+                      {"cases": results, "conclusions": [list(r) for r in rows]})
+    return path
+
+
+def main_sweep(args) -> int:
+    import sys
+
+    from dem.errors import DEMError
+    from fem_fluid import FluidError
+    from meshes.load import MeshError
+
+    try:
+        run_sweep(args.sweep, args.output)
+    except (CouplingError, MeshError, DEMError) as e:
+        print(f"vansdem: scene error: {e}", file=sys.stderr)
+        return 2
+    except FluidError as e:
+        print(f"vansdem: fluid solver error: {e}", file=sys.stderr)
+        return 3
+    return 0

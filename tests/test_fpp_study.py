@@ -1,0 +1,227 @@
+"""The reference study's chain (Ji et al. 2017): contact statistics on the workpiece, the report
+of a device run, and the smoke fidelity of the device scene run end to end."""
+
+import csv
+import json
+import math
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from coupling import cli
+from coupling import postprocess as pp
+from coupling.coupled_run import _plane_or_cylinder
+from coupling.scene import SceneError
+from coupling.sweep import case_texts, dump_toml, load_sweep
+from dem.io import save_records, write_vtk
+from dem.particles import ParticleSet
+from dem.walls import RECORD_COLUMNS, read_gmsh
+from meshes import device
+from meshes.generators import generate
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SMOKE = os.path.join(ROOT, "scenes", "fpp_smoke.toml")
+
+
+def disk_points(n, radius, seed=0):
+    rng = np.random.default_rng(seed)
+    r = radius * np.sqrt(rng.random(n))
+    phi = 2 * np.pi * rng.random(n)
+    return r * np.cos(phi), r * np.sin(phi)
+
+
+def test_uniformity_is_the_poisson_floor_for_random_contacts_and_large_for_a_patch():
+    """N contacts thrown uniformly over the disk: counts per equal-area cell are Poisson with
+    mean N/60, so the CoV is sqrt(60/N) to within its own sampling error (a few %); all contacts
+    in one cell give the largest CoV, sqrt(cells - 1)."""
+    R = 0.1
+    x, y = disk_points(60000, R)
+    c = pp.sector_counts(x, y, R)
+    assert c.shape == (5, 12) and c.sum() == 60000
+    assert pp.uniformity(x, y, R) == pytest.approx(math.sqrt(60 / 60000), rel=0.15)
+    xs, ys = np.full(100, 0.05), np.full(100, 0.001)
+    assert pp.uniformity(xs, ys, R) == pytest.approx(math.sqrt(59), rel=1e-12)
+    assert math.isnan(pp.uniformity(np.zeros(0), np.zeros(0), R))
+
+
+def fake_records(x, y, impulse, vn, vt, t0=0.0):
+    n = len(x)
+    rec = {c: np.zeros(n) for c in RECORD_COLUMNS}
+    rec.update(x=np.asarray(x, float), y=np.asarray(y, float), impulse=np.full(n, impulse),
+               vn=np.full(n, vn), vt=np.full(n, vt), t=np.full(n, t0))
+    return rec
+
+
+def test_collision_pressure_is_the_summed_impulse_per_area_and_time():
+    """40 impacts of 1e-8 N s each inside the first sample circle (r = 1 mm) over 0.01 s:
+    p = 40e-8 / (pi 1e-6 x 0.01) = 12.73 Pa; speed sqrt(3² + 4²) = 5 m/s; R* = v p."""
+    c = device.sample_points()
+    x = c[0, 0, 0] + 0.0005 * np.cos(np.linspace(0, 6, 40))
+    y = c[0, 0, 1] + 0.0005 * np.sin(np.linspace(0, 6, 40))
+    rec = fake_records(x, y, 1e-8, 3.0, 4.0)
+    st = pp.sample_point_stats(rec, c, device.SAMPLE_RADIUS, 0.01)
+    p = 40e-8 / (math.pi * 1e-6 * 0.01)
+    assert st["count"].shape == (3, 14) and st["count"][0, 0] == 40 and st["count"].sum() == 40
+    assert st["pressure"][0, 0] == pytest.approx(p, rel=1e-12)
+    assert st["speed"][0, 0] == pytest.approx(5.0) and st["vn"][0, 0] == pytest.approx(3.0)
+    assert st["removal"][0, 0] == pytest.approx(5.0 * p)
+    assert np.all(st["pressure"].ravel()[1:] == 0) and np.isnan(st["speed"][1, 0])
+    rings = pp.ring_stats(rec, c[0, :, 0], 0.002, 0.01)
+    ring_area = math.pi * (0.0045**2 - 0.0025**2)
+    assert rings["count"][0] == 40 and rings["pressure"][0] == pytest.approx(40e-8 / (ring_area * 0.01))
+
+
+def test_device_outlet_is_fitted_as_the_rim_cylinder_and_inlets_as_planes():
+    """The outlet ring r = R_w of the device: axis z, radius 0.1 m to round-off; an inlet is a
+    plane with its normal into the pipe (the inlet axis); the tool's wall is neither."""
+    p, path, _ = generate("fpp", {"level": "coarse"})
+    tri = read_gmsh(path)
+    centre = np.concatenate([v for v, _ in tri.values()]).mean(axis=0)
+    pt, axis, radius = _plane_or_cylinder("outlet", *tri["outlet"], centre)
+    assert radius == pytest.approx(device.R_W, rel=1e-12)
+    assert abs(abs(axis[2]) - 1) < 1e-12 and np.hypot(pt[0], pt[1]) < 1e-12
+    _, d, _ = device.inlet_frames(p)[0]
+    q, n = _plane_or_cylinder("inlet_1", *tri["inlet_1"], centre)
+    assert n @ d == pytest.approx(1.0, abs=1e-9)
+    with pytest.raises(SceneError, match="plane or a cylindrical"):
+        _plane_or_cylinder("particles.outlets = 'wall'", *tri["wall"], centre)
+
+
+def fake_run(d, scene_text, contacts: int, seed=0, out_rate=2e4, q_out=0.0069 * 3 * (1 - 1e-3)):
+    """A run directory as a coupled FPP run leaves it: 10 ms of particles after 15 ms of
+    spin-up, random workpiece contacts, ``out_rate`` particles/s leaving from t = 20 ms."""
+    os.makedirs(os.path.join(d, "particles"))
+    with open(os.path.join(d, "scene.toml"), "w") as f:
+        f.write(scene_text)
+    with open(os.path.join(d, "summary.json"), "w") as f:
+        json.dump({"end_time": 0.025}, f)
+    q = 0.0069
+    with open(os.path.join(d, "history.csv"), "w") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "U0", "U1", "U2", "Q_inlet_1", "Q_inlet_2", "Q_inlet_3", "Q_outlet",
+                    "Q_net", "removed"])
+        for tk in np.linspace(0.0, 0.025, 26):
+            w.writerow([tk, 5.0, 1.0, 4.0, -q, -q, -q, q_out, q_out - 3 * q,
+                        round(out_rate * max(tk - 0.02, 0))])
+    x, y = disk_points(contacts, device.R_W, seed=seed)
+    save_records(os.path.join(d, "impacts.npz"), fake_records(x, y, 1e-9, 1.0, 1.0, t0=0.02),
+                 ["workpiece", "wall"])
+    ps = ParticleSet()
+    ps.add([[0.01, 0.0, 0.01], [0.05, 0.02, 0.003]], radius=5e-5, density=3200,
+           v=[[1, 0, 0], [0, 3, 0]])
+    write_vtk(os.path.join(d, "particles", "particles_00000.vtk"), ps)
+    return str(d)
+
+
+def test_report_of_a_run_writes_figures_and_the_numbers(tmp_path):
+    text = open(SMOKE).read()
+    run = fake_run(tmp_path / "a", text, 3000)
+    other = fake_run(tmp_path / "b", text.replace("rotation = 0.0", "rotation = 60.0"), 3000, seed=1)
+    assert cli.main(["report", run, "--overlay", other]) == 0
+    out = os.path.join(run, "report")
+    for f in ("monitor.png", "contacts.png", "collisions.png", "particles.png", "report.md"):
+        assert os.path.getsize(os.path.join(out, f)) > 1000
+    res = json.load(open(os.path.join(out, "report.json")))
+    assert res["workpiece_contacts"] == 3000
+    assert res["flow_balance_rel"]["last"] == pytest.approx(1e-3)
+    q_out = 0.0069 * 3 * (1 - 1e-3)
+    assert res["outlet_mean_velocity_m_s"] == pytest.approx(q_out / (2 * math.pi * 0.1 * 0.004))
+    assert res["particles_out_per_s"] == pytest.approx(2e4, rel=0.05)
+    # random contacts sit on their Poisson floor; doubling them lowers it by sqrt(2)
+    assert res["uniformity_cov"] == pytest.approx(res["uniformity_poisson_floor"], rel=0.3)
+    assert res["uniformity_poisson_floor_overlaid"] == pytest.approx(
+        res["uniformity_poisson_floor"] / math.sqrt(2))
+    assert "| contacts on the workpiece | 3000 |" in open(os.path.join(out, "report.md")).read()
+
+
+def test_sweep_skips_finished_cases_and_judges_the_conclusions(tmp_path):
+    """Three finished viscosity cases (their scene copies equal the sweep's texts, so nothing
+    runs): more particles out and a slower outlet at higher viscosity are the seed's trends and
+    must be judged reproduced; the central core (axis speed 1/4 of that at r = 20 mm) too."""
+    shutil.copy(SMOKE, tmp_path / "base.toml")
+    sw = tmp_path / "sw.toml"
+    sw.write_text('[sweep]\nname = "t3"\nbase = "base.toml"\n' + "".join(
+        f'[[case]]\nname = "mu{k}"\nset = {{ "fluid.viscosity" = {m} }}\n'
+        for k, m in enumerate((0.005, 0.03, 0.06))))
+    name, base, cases = load_sweep(str(sw))
+    texts = case_texts(name, base, cases)
+    out = tmp_path / "out"
+    for k, c in enumerate(cases):
+        fake_run(out / c.name, texts[c.name], 2000, seed=k, out_rate=1e4 * (k + 1),
+                 q_out=0.0207 * (1 - 0.1 * k))
+    assert cli.main(["sweep", str(sw), "-o", str(out)]) == 0
+    rep = json.load(open(out / "report.json"))
+    verdict = {a: v for a, _, v in rep["conclusions"]}
+    assert verdict["higher viscosity carries more particles out of the passage"] == "reproduced"
+    assert verdict["the outlet fluid velocity falls with viscosity"] == "reproduced"
+    assert verdict["a low-velocity core at the centre (Rankine vortex core)"] == "reproduced"
+    assert (out / "outlet_by_viscosity.png").stat().st_size > 1000
+    assert "mu1" in (out / "report.md").read_text()
+
+
+def test_sweep_errors_name_the_key(tmp_path):
+    shutil.copy(SMOKE, tmp_path / "base.toml")
+    sw = tmp_path / "sw.toml"
+    sw.write_text('[sweep]\nname = "t"\nbase = "base.toml"\n[[case]]\nname = "a"\n'
+                  'set = { "fluid.viscosityy" = 1.0 }\n')
+    name, base, cases = load_sweep(str(sw))
+    with pytest.raises(SceneError, match="fluid.viscosityy"):
+        case_texts(name, base, cases)
+    sw.write_text('[sweep]\nname = "t"\nbase = "nope.toml"\n[[case]]\nname = "a"\n')
+    with pytest.raises(SceneError, match="sweep.base"):
+        load_sweep(str(sw))
+
+
+def test_scene_dump_reads_back_equal():
+    import tomllib
+
+    d = tomllib.load(open(SMOKE, "rb"))
+    assert tomllib.loads(dump_toml(d)) == d
+
+
+def test_report_refuses_a_directory_that_is_not_a_device_run(tmp_path, capsys):
+    assert cli.main(["report", str(tmp_path)]) == 2
+    assert "lacks" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("fpp") / "smoke")
+    assert cli.main(["run", SMOKE, "-o", out]) == 0
+    return out
+
+
+def test_smoke_device_run_conserves_and_records(smoke_run):
+    """The coarse device with the seed's particles and forces, 10 ms after a 15 ms spin-up:
+    every particle inserted is in the device or counted out; the inflow is 3 x 22 m/s x the
+    inlet areas (the inlets own their rims); the volume flux over all boundaries balances to the
+    solver's tolerance, inlets against the outlet to the rim's leak through the pipe-wall chords
+    (0.11 %); the exchange balances to round-off."""
+    s = json.load(open(os.path.join(smoke_run, "summary.json")))
+    assert s["inserted"] == pytest.approx(3 * 2e4 * 0.010, abs=3)
+    assert s["particles"] + s["particles_removed"] == s["inserted"]
+    assert s["particle_steps_outside_mesh"] == 0 and s["alpha_min_bound_hits"] == 0
+    assert s["momentum_balance_rel_error"] < 1e-10
+    _, path, _ = generate("fpp", {"level": "coarse"})
+    a = sum(_area(*read_gmsh(path)[f"inlet_{k}"]) for k in (1, 2, 3))
+    q_in = -(s["Q_inlet_1"] + s["Q_inlet_2"] + s["Q_inlet_3"])
+    assert q_in == pytest.approx(22.0 * a, rel=1e-9)
+    assert abs(s["Q_net"]) < 1e-7 * q_in
+    assert abs(q_in - s["Q_outlet"]) < 2e-3 * q_in
+    assert s["impacts"] > 0 and np.isfinite(s["v_max"]) and s["v_max"] < 60.0
+
+
+def _area(V, F):
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum()
+
+
+def test_smoke_device_run_reports(smoke_run):
+    assert cli.main(["report", smoke_run]) == 0
+    res = json.load(open(os.path.join(smoke_run, "report", "report.json")))
+    rec = pp.load_impacts(os.path.join(smoke_run, "impacts.npz"), "workpiece", 0.015)
+    assert res["workpiece_contacts"] == len(rec["t"])
+    assert sum(res["rings"]["count"]) <= len(rec["t"])
+    assert res["flow_balance_rel"]["max"] < 2e-3
