@@ -2,7 +2,8 @@
 # test-latest, which runs the same suite in a venv with the current DOLFINx (0.11 wheel).
 PY      := /usr/bin/python3
 MPIEXEC ?= mpirun
-SCENE   ?= scenes/dfg_2d1.toml
+SCENE   ?= scenes/fpp_default.toml
+OUT     ?= results/$(basename $(notdir $(SCENE)))
 export PYTHONPATH := $(CURDIR)
 # OpenMPI refuses root without these (MPICH ignores them)
 export OMPI_ALLOW_RUN_AS_ROOT := 1
@@ -13,8 +14,10 @@ export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 setup:
 	@bash scripts/install-debian.sh
 
+# runs the scene into $(OUT); for an FPP device scene also writes its report ($(OUT)/report)
 run: setup
-	$(PY) -m coupling run $(SCENE)
+	$(PY) -m coupling run $(SCENE) -o $(OUT)
+	@if grep -q '^generator = "fpp"' $(SCENE); then $(PY) -m coupling report $(OUT); fi
 
 test: setup
 	$(PY) -m pytest -q tests

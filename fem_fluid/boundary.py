@@ -16,6 +16,7 @@ import ufl
 from . import _dolfinx as dx
 from . import vans
 from .errors import FluidError, require
+from .no_penetration import NodalNoPenetration
 
 PROFILES = ("uniform", "parabolic", "pipe", "function")
 RAMPS = ("cosine", "linear")
@@ -87,8 +88,9 @@ class NoSlip:
 
 @dataclass(frozen=True)
 class Slip:
-    """u·n = 0 and zero tangential traction (symmetry plane).  Imposed strongly on the normal
-    velocity component; the boundary must therefore be a plane normal to a coordinate axis."""
+    """u·n = 0 and zero tangential traction (symmetry plane, frictionless wall).  On a plane
+    normal to a coordinate axis the normal component is set strongly; on any other wall (curved,
+    tilted) u·n = 0 holds node by node on mass-consistent normals (:mod:`.no_penetration`)."""
 
 
 @dataclass(frozen=True)
@@ -119,8 +121,8 @@ class WallFunction:
     τ_w = -ρ (u_τ / u⁺) u, with u_τ = C_μ^¼ k^½ (from the k-ε model), u⁺ = ln(E y*)/κ and
     y* = max(u_τ δ/ν, 11.06) (the scalable limiter: a wall node never sits in the viscous
     sublayer, so fine meshes stay valid).  ``distance`` δ (m) is the distance of the
-    computational boundary from the real wall.  Like ``slip``, the normal component is set
-    strongly, so the wall must be a plane normal to a coordinate axis."""
+    computational boundary from the real wall.  As for ``slip``, u·n = 0 is strong on planes
+    normal to an axis and node by node (:mod:`.no_penetration`) on any other wall."""
 
     distance: float = 1e-3
     kappa: float = 0.41
@@ -215,6 +217,7 @@ class BoundaryConditions:
         self.inlet_facets: list[tuple[str, VelocityInlet, np.ndarray]] = []
         self.u_tau = None  # friction velocity on wall-function walls (set by the k-ε model)
         self.wall_functions: list[tuple[str, WallFunction, np.ndarray]] = []
+        self.weak_walls: list[tuple[str, int]] = []  # curved slip/wall-function walls (name, tag)
         inlet_bcs, wall_bcs, rim_bcs = [], [], []
         for name, spec in specs.items():
             tag = tag_names[name]
@@ -230,18 +233,15 @@ class BoundaryConditions:
                 g = dx.dolfinx.fem.Function(V, name=f"wall_{name}")
                 dofs = dx.dolfinx.fem.locate_dofs_topological((W.sub(0), V), fdim, facets)
                 wall_bcs.append(dx.dolfinx.fem.dirichletbc(g, dofs, W.sub(0)))
-            elif isinstance(spec, Slip):
-                wall_bcs.append(self._slip(name, W, fdim, facets, geom))
-            elif isinstance(spec, WallFunction):
-                wall_bcs.append(self._slip(name, W, fdim, facets, geom))
-                if self.u_tau is None:
-                    P1 = dx.functionspace(msh, dx.element("Lagrange", msh, 1))
-                    self.u_tau = dx.dolfinx.fem.Function(P1, name="u_tau")
-                self.wall_functions.append((name, spec, facets))
-                nu = nu_molecular if nu_molecular is not None else mu / rho
-                uplus = spec.u_plus(self.u_tau, nu, limit=ufl.max_value, log=ufl.ln)
-                term = rho * alpha * (self.u_tau / uplus) * ufl.dot(u, v) * ds(tag)
-                self.natural = term if self.natural is None else self.natural + term
+            elif isinstance(spec, (Slip, WallFunction)):
+                strong = self._slip(name, W, fdim, facets, geom)
+                if strong is not None:
+                    wall_bcs.append(strong)
+                else:  # a curved (or tilted) wall: u·n = 0 node by node (no_penetration.py)
+                    self.weak_walls.append((name, tag))
+                if isinstance(spec, WallFunction):
+                    self._wall_function(name, spec, facets, msh, rho, alpha, u, v, mu,
+                                        nu_molecular, ds(tag))
             elif isinstance(spec, Outlet):
                 self.outlets.append(name)
                 p0 = dx.dolfinx.fem.Constant(msh, dx.ScalarType(spec.pressure))
@@ -262,6 +262,22 @@ class BoundaryConditions:
         # set_bc applies in order: a dof shared by an inlet and a wall gets u = 0, unless the
         # inlet owns its rim
         self.bcs = inlet_bcs + wall_bcs + rim_bcs
+        self.no_penetration = None
+        if self.weak_walls:  # the walls share their corner nodes' normals, so one constraint set
+            ds_walls = sum((ds(tag) for _, tag in self.weak_walls[1:]), ds(self.weak_walls[0][1]))
+            self.no_penetration = NodalNoPenetration(W, V, V_to_W, ds_walls, self.bcs,
+                                                     [nm for nm, _ in self.weak_walls])
+
+    def _wall_function(self, name, spec, facets, msh, rho, alpha, u, v, mu, nu_molecular, ds):
+        """The log-law traction -ρ α (u_τ/u⁺) u on a wall-function wall."""
+        if self.u_tau is None:
+            P1 = dx.functionspace(msh, dx.element("Lagrange", msh, 1))
+            self.u_tau = dx.dolfinx.fem.Function(P1, name="u_tau")
+        self.wall_functions.append((name, spec, facets))
+        nu = nu_molecular if nu_molecular is not None else mu / rho
+        uplus = spec.u_plus(self.u_tau, nu, limit=ufl.max_value, log=ufl.ln)
+        term = rho * alpha * (self.u_tau / uplus) * ufl.dot(u, v) * ds
+        self.natural = term if self.natural is None else self.natural + term
 
     @staticmethod
     def _check_names(comm, facet_tags, tag_names, specs):
@@ -339,12 +355,11 @@ class BoundaryConditions:
         return [t1, np.cross(normal, t1)]
 
     def _slip(self, name, W, fdim, facets, geom: _Geometry):
+        """The strong u_i = 0 of a plane wall normal to axis i, or None for any other wall."""
         area, _, absn, _ = geom.integrals(facets)
         axis = int(np.argmax(absn))
         if not abs(absn[axis] - 1.0) < 1e-8:
-            raise FluidError(
-                f"boundaries.{name}: a slip boundary must be a plane normal to a coordinate axis "
-                f"(mean |n| = {np.round(absn, 6).tolist()}); curved slip walls are not supported yet")
+            return None
         Wi = W.sub(0).sub(axis)
         Vi, _ = Wi.collapse()
         dofs = dx.dolfinx.fem.locate_dofs_topological((Wi, Vi), fdim, facets)

@@ -378,10 +378,19 @@ class FluidSolver:
     def _assemble_F(self, snes, x, b):
         self._sync(x)
         dx.assemble_vector(b, self.F_form, self.J_form, self.bcs, x0=self.x, alpha=-1.0)
+        pen = self.bc.no_penetration
+        if pen is not None:
+            if pen.beta is None:  # its scale comes from the Jacobian, not assembled yet
+                self._assemble_J(snes, x, self.A, self.A)
+            pen.add_residual(b, self.w.x.array)
 
     def _assemble_J(self, snes, x, A, P):
         self._sync(x)
         dx.assemble_matrix(A, self.J_form, self.bcs)
+        pen = self.bc.no_penetration
+        if pen is not None:
+            pen.set_beta(A)
+            pen.add_jacobian(A)
 
     # --- solving ----------------------------------------------------------------------------------
     def _set_lag(self, lag: int) -> None:

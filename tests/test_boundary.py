@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import ufl
 
 import fem_fluid as ff
 from fem_fluid import _dolfinx as dx
@@ -107,14 +108,76 @@ def test_unassigned_and_unknown_tags_are_errors(comm):
                         "ymax": ff.NoSlip(), "top": ff.NoSlip()})
 
 
-def test_slip_on_a_curved_boundary_is_refused_with_a_reason(comm):
-    from meshes.benchmarks import dfg_2d
+def integral(form, comm):
+    return comm.allreduce(dx.dolfinx.fem.assemble_scalar(dx.form(form)), op=dx.MPI.SUM)
 
-    tm = dfg_2d(comm, level=0, order=1)
-    specs = {"inlet": ff.VelocityInlet(), "walls": ff.NoSlip(), "cylinder": ff.Slip(),
-             "outlet": ff.Outlet()}
-    with pytest.raises(ff.FluidError, match="cylinder.*coordinate axis"):
-        ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, ff.FluidParams(steady=True), specs)
+
+def annulus(comm, h):
+    """The 2D annulus 0.5 < r < 1 with boundary tags inner, outer."""
+    from meshes.load import GmshSession, from_gmsh_model
+
+    with GmshSession(comm) as gmsh:
+        if comm.rank == 0:
+            occ = gmsh.model.occ
+            disk, _ = occ.cut([(2, occ.addDisk(0, 0, 0, 1.0, 1.0))],
+                              [(2, occ.addDisk(0, 0, 0, 0.5, 0.5))])
+            occ.synchronize()
+            curves = gmsh.model.getBoundary(disk, oriented=False)
+            for i, (_, c) in enumerate(curves):
+                name = "outer" if gmsh.model.getBoundingBox(1, c)[3] > 0.75 else "inner"
+                gmsh.model.addPhysicalGroup(1, [c], i + 1)
+                gmsh.model.setPhysicalName(1, i + 1, name)
+            gmsh.model.addPhysicalGroup(2, [disk[0][1]], 1)
+            gmsh.model.setPhysicalName(2, 1, "fluid")
+            gmsh.option.setNumber("Mesh.MeshSizeMax", h)
+            gmsh.model.mesh.generate(2)
+        return from_gmsh_model(gmsh.model, comm, gdim=2)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("wall", ["slip", "wall-function"])
+def test_curved_slip_walls_keep_a_solid_body_rotation(comm, wall):
+    """u = Ω × x is an exact steady solution between concentric slip walls (zero strain, so zero
+    traction; p = ρΩ²r²/2).  The walls are curved, so u·n = 0 holds node by node on
+    mass-consistent normals (no_penetration.py): after 20 steps of 0.05 s (ν = 0.01, Ω = 1) the
+    velocity is unchanged to 1e-3 (measured 4.1e-5 at h = 0.08, 6.0e-6 at 0.04; Nitsche on the
+    facet normals gave 0.54 %), the mean |u·n| on the walls is below 1e-5 of |u| (6e-7), and
+    no-slip walls (for contrast) have slowed the rotation by more than half.  The wall
+    function's friction (u_τ = 0 here: no k) leaves the same result."""
+    tm = annulus(comm, 0.08)
+    params = ff.FluidParams(density=1.0, viscosity=0.01, element="P1-P1", dt=0.05)
+    x = ufl.SpatialCoordinate(tm.mesh)
+    omega_x = ufl.as_vector([-x[1], x[0]])
+    spec = ff.Slip() if wall == "slip" else ff.WallFunction(distance=0.01)
+    results = {}
+    for kind, s_ in (("weak", spec), ("no-slip", ff.NoSlip())):
+        s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params,
+                           {"inner": s_, "outer": s_})
+        if kind == "weak":
+            assert sorted(nm for nm, _ in s.bc.weak_walls) == ["inner", "outer"]
+        s.set_initial(u=omega_x)
+        for _ in range(20):
+            s.step()
+        u = s.velocity()
+        results[kind] = np.sqrt(integral(ufl.inner(u - omega_x, u - omega_x) * ufl.dx, comm)
+                                / integral(ufl.inner(omega_x, omega_x) * ufl.dx, comm))
+        if kind == "weak":
+            n = ufl.FacetNormal(tm.mesh)
+            leak = (integral(abs(ufl.dot(u, n)) * ufl.ds, comm)
+                    / integral(ufl.sqrt(ufl.dot(u, u)) * ufl.ds, comm))
+    assert results["weak"] < 1e-3
+    assert results["no-slip"] > 0.5
+    assert leak < 1e-5
+
+
+def test_curved_slip_walls_with_taylor_hood_are_refused_with_a_reason(comm):
+    """P2 vertex functions integrate to about zero over a triangle, so their mass-consistent
+    normals are undefined; the error says which boundaries and what to use instead."""
+    tm = annulus(comm, 0.25)
+    with pytest.raises(ff.FluidError, match="inner, outer.*P1-P1"):
+        ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names,
+                       ff.FluidParams(element="P2-P1", dt=0.1),
+                       {"inner": ff.Slip(), "outer": ff.Slip()})
 
 
 @pytest.mark.parametrize("kwargs, key", [({"viscosity": -1.0}, "viscosity"), ({"dt": 0.0}, "dt"),
