@@ -15,7 +15,7 @@ fem = dx.dolfinx.fem
 
 
 class FluidFields:
-    def __init__(self, solver, grad_p: bool, curl_u: bool):
+    def __init__(self, solver, grad_p: bool, curl_u: bool, k_eps: bool = False):
         msh = solver.msh
         self.solver = solver
         self.u = fem.Function(solver.V)
@@ -31,6 +31,7 @@ class FluidFields:
         if curl_u:
             self.curl_u = fem.Function(D0)
             self._exprs.append((self.curl_u, dx.expression(ufl.curl(self.u), D0)))
+        self._ke = (solver.turbulence.k, solver.turbulence.eps) if k_eps else None
 
     def cell_means(self, n_owned: int, volume: np.ndarray, u=None) -> np.ndarray:
         """Mean of ``u`` (default: the fluid velocity) over each owned cell, (n_owned, 3): the
@@ -55,6 +56,15 @@ class FluidFields:
     def _cellwise(self, f, cells):
         a = f.x.array.reshape(-1, 3)
         return a[self._cell_dofs[cells]]
+
+    def k_eps(self, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """(n, 2): the k-ε model's k and ε at points ``x`` in owned ``cells``."""
+        out = np.zeros((len(x), 2))
+        if len(x):
+            xc, c = np.ascontiguousarray(x), cells.astype(np.int32)
+            for j, f in enumerate(self._ke):
+                out[:, j] = np.asarray(f.eval(xc, c)).ravel()
+        return out
 
     def at(self, x: np.ndarray, cells: np.ndarray, velocity: bool = True):
         """(u, grad_p, curl_u) at points ``x`` in owned ``cells`` (all >= 0); the fields that

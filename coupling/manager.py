@@ -27,7 +27,7 @@ from dem.solver import External
 from fem_fluid import _dolfinx as dx
 
 from . import forces as F_
-from .errors import CouplingError
+from .dispersion import RandomWalk
 from .errors import CouplingError
 from .fields import FluidFields
 from .forces.kernel import evaluate
@@ -35,6 +35,7 @@ from .locate import Locator
 from .voidfraction import METHODS, VoidFraction
 
 MODES = ("one-way", "two-way", "four-way")
+DISPERSION = ("none", "random-walk")
 
 
 def _req(ok, key, value, allowed):
@@ -55,7 +56,9 @@ class CouplingConfig:
     state; the particles still see u at their centres).  ``spinup_time``: the fluid alone is
     advanced that long (steps of ``spinup_dt``, default the fluid's dt) before the particles
     move, so that they enter a developed flow (the clock then starts the particles at that
-    time; a turbulent device flow from rest takes several through-flow times)."""
+    time; a turbulent device flow from rest takes several through-flow times).
+    ``dispersion``: ``none`` or ``random-walk`` (the particles feel eddy fluctuations drawn from
+    the k-ε model's k and ε, :mod:`coupling.dispersion`), seeded by ``dispersion_seed``."""
 
     mode: str = "two-way"
     forces: tuple = ("drag:di-felice", "pressure-gradient")
@@ -69,6 +72,8 @@ class CouplingConfig:
     drag: str = "explicit"
     spinup_time: float = 0.0
     spinup_dt: float = 0.0
+    dispersion: str = "none"
+    dispersion_seed: int = 0
 
     def __post_init__(self):
         _req(self.mode in MODES, "mode", self.mode, f"one of {list(MODES)}")
@@ -81,6 +86,8 @@ class CouplingConfig:
              "'explicit' or 'implicit'")
         _req(self.spinup_time >= 0, "spinup_time", self.spinup_time, "must be >= 0 (s)")
         _req(self.spinup_dt >= 0, "spinup_dt", self.spinup_dt, "must be >= 0 (s; 0: fluid.dt)")
+        _req(self.dispersion in DISPERSION, "dispersion", self.dispersion,
+             f"one of {list(DISPERSION)}")
         known = F_.names()
         drags = [f for f in self.forces if f.startswith("drag:")]
         for f in self.forces:
@@ -167,9 +174,17 @@ class CouplingManager:
         self.flags = config.flags(params.model)
         self.rho, self.mu = params.density, params.viscosity
         self.gravity = dem.gravity.copy()
+        self.walk = None
+        if config.dispersion == "random-walk":
+            if self.fluid.turbulence is None:
+                raise CouplingError("coupling.dispersion = 'random-walk': the eddies come from k "
+                                    "and ε; set fluid.turbulence = 'k-epsilon' or "
+                                    "'realizable-k-epsilon' (or dispersion = 'none')")
+            self.walk = RandomWalk(config.dispersion_seed)
         self.fields = FluidFields(self.fluid, bool(self.flags[F_.GRADP]),
                                   bool(self.flags[F_.SAFFMAN] or self.flags[F_.MAGNUS]
-                                       or self.flags[F_.TORQUE]))
+                                       or self.flags[F_.TORQUE]),
+                                  k_eps=self.walk is not None)
         self._cell_by_gid = np.full(0, -1, dtype=np.int64)
         self._n_located = -1
         self.times = StepTimes()
@@ -216,9 +231,11 @@ class CouplingManager:
         ps = self.dem.particles
         n = ps.n
         mine = np.flatnonzero(cells >= 0)
-        buf = np.zeros((n, 11))
+        buf = np.zeros((n, 13 if self.walk is not None else 11))
         u, gp, cu = self.fields.at(ps.x[mine], cells[mine], velocity=not self.implicit)
         buf[mine, 0:3], buf[mine, 3:6], buf[mine, 6:9] = u, gp, cu
+        if self.walk is not None:
+            buf[mine, 11:13] = self.fields.k_eps(ps.x[mine], cells[mine])
         if self.two_way:
             a = self.vf.alpha
             if self.config.void_fraction == "smoothed":
@@ -241,7 +258,8 @@ class CouplingManager:
         buf = self._allsum(buf)
         inside = buf[:, 10] > 0.5
         buf[~inside, 9] = 1.0  # no fluid there: its forces are zeroed after evaluation
-        return buf[:, 0:3], buf[:, 3:6], buf[:, 6:9], buf[:, 9], inside
+        ke = buf[:, 11:13] if self.walk is not None else None
+        return buf[:, 0:3], buf[:, 3:6], buf[:, 6:9], buf[:, 9], inside, ke
 
     # --- the coupled step -------------------------------------------------------------------------
     def initialise(self) -> None:
@@ -308,10 +326,17 @@ class CouplingManager:
             t0 = now
         cells = self._cell_by_gid[ps.gid[: ps.n]]
         self.fields.update()
-        u, gp, cu, eps, inside = self._sample(cells)
+        u, gp, cu, eps, inside, ke = self._sample(cells)
+        n = ps.n
+        u_prime = None
+        if self.walk is not None and n:  # the eddy each particle is in, on top of the mean flow
+            tau_p = ps.mass[:n] / (3 * np.pi * self.mu * 2 * ps.radius[:n])  # Stokes
+            u_rel = np.linalg.norm(u - ps.v[:n], axis=1)
+            u_prime = self.walk.fluctuation(self.dem.t, ps.gid[:n], ke[:, 0], ke[:, 1], u_rel,
+                                            tau_p)
+            u = u + u_prime
         t1 = time.perf_counter()
         T.fields += t1 - t0
-        n = ps.n
         beta = np.zeros(n)
         Fh = np.zeros((n, 3))
         Th = np.zeros((n, 3))
@@ -343,6 +368,8 @@ class CouplingManager:
             pos[gid_before] = np.arange(n)
             old = pos[ps.gid[:m]]
             beta, u, Fh, to_fluid = beta[old], u[old], Fh[old], to_fluid[old]
+            if u_prime is not None:
+                u_prime = u_prime[old]
         cells = self._locate()
         t4 = time.perf_counter()
         T.locate += t4 - t3
@@ -354,8 +381,9 @@ class CouplingManager:
             T.void_fraction += t5 - t4
             f_p = to_fluid + beta[:, None] * (u - ps.v[:m])  # force of the fluid on each particle
             self.last_force_sum = f_p[ps.alive[:m]].sum(axis=0)
-            if self.implicit:
-                self.vf.update_source(to_fluid)
+            if self.implicit:  # the fluid's implicit drag knows its own u, not the eddies'
+                eddy = 0.0 if u_prime is None else beta[:, None] * u_prime
+                self.vf.update_source(to_fluid + eddy)
                 self.vf.update_drag(beta, ps.v[:m])
             else:
                 self.vf.update_source(f_p)
@@ -399,10 +427,13 @@ class CouplingManager:
     def state(self) -> dict:
         """The manager's own evolving state on this rank (the fluid and DEM have theirs)."""
         t = self.times.as_dict()
-        return {"cell_by_gid": self._cell_by_gid.copy(),
-                "counters": np.array([self.steps, self.outside, self.vf.bound_hits,
-                                      self.loc.searches]),
-                "times": np.array([t[k] for k in t])}
+        d = {"cell_by_gid": self._cell_by_gid.copy(),
+             "counters": np.array([self.steps, self.outside, self.vf.bound_hits,
+                                   self.loc.searches]),
+             "times": np.array([t[k] for k in t])}
+        if self.walk is not None:
+            d.update(self.walk.state())
+        return d
 
     def restore(self, d: dict) -> None:
         """After the DEM and fluid are restored: counters, cells, and α_f from the particles
@@ -416,6 +447,8 @@ class CouplingManager:
             (int(v) for v in d["counters"])
         for k, v in zip(self.times.as_dict(), d["times"]):
             setattr(self.times, k, float(v))
+        if self.walk is not None:
+            self.walk.restore(d)
         self._located = True
 
     # --- diagnostics --------------------------------------------------------------------------------
@@ -434,4 +467,6 @@ class CouplingManager:
                 "momentum_balance_rel_error": self.momentum_balance(),
                 "relaxation_number": self.last_relaxation,
                 "relocated_by_tree_search": self.loc.searches,
+                "dispersion": self.config.dispersion,
+                "dispersion_eddies": 0 if self.walk is None else self.walk.eddies,
                 "wall_coupled_s": self.times.as_dict()}

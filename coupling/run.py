@@ -82,6 +82,21 @@ class _Recorder:
         write_atomic(path, buf.getvalue())
 
 
+def share_cores(comm) -> int:
+    """Numba threads per rank: the cores of this node divided among its ranks, unless
+    ``NUMBA_NUM_THREADS`` says otherwise.  Two ranks each spinning up a thread per core made the
+    DEM 25x slower on 2 cores (OpenMP threads busy-wait for the cores the other rank holds)."""
+    import numba
+
+    if "NUMBA_NUM_THREADS" in os.environ:
+        return numba.get_num_threads()
+    local = comm.Split_type(dx.MPI.COMM_TYPE_SHARED).size
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    n = max(1, min(numba.config.NUMBA_NUM_THREADS, (cores or 1) // local))
+    numba.set_num_threads(n)
+    return n
+
+
 def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
               restart: str | None = None) -> dict:
     """Run ``sc``; returns the summary (also written to ``<output_dir>/summary.json``).
@@ -109,6 +124,7 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
     if sc.particles is not None:
         from .coupled_run import run_coupled
 
+        say(f"[vansdem] DEM: {share_cores(comm)} numba thread(s) per rank")
         summary = {"scene": sc.scene.name, "scene_file": os.path.abspath(sc.path),
                    "dolfinx": dx.dolfinx.__version__, "ranks": comm.size,
                    "cells": tm.num_cells(), "element": fl.params.element, "wall_mesh_s": t_mesh}

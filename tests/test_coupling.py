@@ -71,6 +71,17 @@ def test_scene_errors_name_the_key():
         CouplingConfig(mode="three-way")
     with pytest.raises(CouplingError, match="at most one drag law"):
         CouplingConfig(forces=("drag:di-felice", "drag:rong"))
+    with pytest.raises(CouplingError, match=r"dispersion = 'brownian'"):
+        CouplingConfig(dispersion="brownian")
+
+
+def test_a_random_walk_needs_a_turbulence_model(comm):
+    tm = _box(comm)
+    dem = DEMSolver(ParticleSet(), _materials(), gravity=G, pair_contacts=False)
+    with pytest.raises(CouplingError, match="dispersion = 'random-walk'.*fluid.turbulence"):
+        CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, FluidParams(dt=1e-3),
+                        {k: NoSlip() for k in tm.facet_names}, dem,
+                        CouplingConfig(dispersion="random-walk"))
 
 
 # --- a settling sphere ---------------------------------------------------------------------------------

@@ -1,0 +1,77 @@
+r"""Turbulent dispersion of particles by a discrete random walk (eddy interaction model).
+
+A RANS fluid carries only the mean velocity; the eddies that scatter particles across it are
+modelled (Gosman & Ioannides 1983, J. Energy 7:482, in the form of the ANSYS Fluent Theory Guide
+§ 12.2.2.2): each particle meets a sequence of eddies, each with an isotropic Gaussian fluctuation
+u' = ζ √(2k/3) (ζ ~ N(0, 1) per component) that it feels for the eddy interaction time
+min(τ_e, t_cross), where τ_e = 2 T_L with the Lagrangian integral time T_L = 0.15 k/ε, and the
+eddy-crossing time t_cross = -τ_p ln(1 - L_e / (τ_p |u - v|)) with the eddy size
+L_e = C_μ^¾ k^{3/2}/ε (no crossing when L_e >= τ_p |u - v|) and τ_p the particle's Stokes
+relaxation time.  A tracer's dispersion then grows as ⟨x_i²⟩ = 2 D t with the eddy diffusivity
+D = (2k/3) T_L = 0.1 k²/ε, about ν_t / 0.9 (Taylor 1921), which the tests check.
+
+Scene: ``[coupling] dispersion = "random-walk"`` (needs ``fluid.turbulence``), ``dispersion_seed``.
+The draws are made identically on every rank (the DEM is replicated), so runs are reproducible
+on any number of ranks, and the generator's state goes into checkpoints.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+T_L_COEFF = 0.15  # T_L = 0.15 k/ε for k-ε models (Fluent Theory Guide, eq. 12.2-29)
+C_MU = 0.09
+
+
+class RandomWalk:
+    """Eddy fluctuations per particle (by global id), renewed when their interaction time ends."""
+
+    def __init__(self, seed: int = 0):
+        self.rng = np.random.default_rng(seed)
+        self.u_prime = np.zeros((0, 3))
+        self.t_end = np.zeros(0)
+        self.eddies = 0  # eddies drawn so far
+
+    def _grow(self, n_gid: int) -> None:
+        if n_gid > len(self.t_end):
+            m = max(n_gid, 2 * len(self.t_end), 64)
+            u, t = np.zeros((m, 3)), np.full(m, -np.inf)
+            u[: len(self.t_end)] = self.u_prime
+            t[: len(self.t_end)] = self.t_end
+            self.u_prime, self.t_end = u, t
+
+    def fluctuation(self, t: float, gid: np.ndarray, k: np.ndarray, eps: np.ndarray,
+                    u_rel: np.ndarray, tau_p: np.ndarray) -> np.ndarray:
+        """u' (n, 3) of the particles ``gid`` at time ``t``; those whose eddy has expired meet a
+        new one, from the local k, ε (floored at 0), |u - v| ``u_rel`` and Stokes time ``tau_p``."""
+        self._grow(int(gid.max()) + 1 if len(gid) else 0)
+        idx = np.flatnonzero(self.t_end[gid] <= t)
+        new = gid[idx]
+        if len(new):
+            kk = np.maximum(k[idx], 0.0)
+            ee = np.maximum(eps[idx], 1e-30)
+            self.u_prime[new] = self.rng.standard_normal((len(new), 3)) * np.sqrt(2.0 * kk / 3.0)[:, None]
+            tau_e = 2.0 * T_L_COEFF * kk / ee
+            L_e = C_MU**0.75 * kk**1.5 / ee
+            ratio = L_e / np.maximum(tau_p[idx] * u_rel[idx], 1e-300)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_cross = np.where(ratio < 1.0, -tau_p[idx] * np.log1p(-np.minimum(ratio, 1.0)),
+                                   np.inf)
+            self.t_end[new] = t + np.minimum(tau_e, t_cross)
+            self.eddies += len(new)
+        return self.u_prime[gid]
+
+    # --- checkpoint ---------------------------------------------------------------------------
+    def state(self) -> dict:
+        rng = json.dumps(self.rng.bit_generator.state).encode()
+        return {"dispersion_u": self.u_prime.copy(), "dispersion_t": self.t_end.copy(),
+                "dispersion_rng": np.frombuffer(rng, dtype=np.uint8).copy(),
+                "dispersion_eddies": np.array([self.eddies])}
+
+    def restore(self, d: dict) -> None:
+        self.u_prime = d["dispersion_u"].copy()
+        self.t_end = d["dispersion_t"].copy()
+        self.rng.bit_generator.state = json.loads(bytes(d["dispersion_rng"]).decode())
+        self.eddies = int(d["dispersion_eddies"][0])

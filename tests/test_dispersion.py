@@ -1,0 +1,59 @@
+"""The discrete random walk of coupling.dispersion against Taylor's dispersion law."""
+
+import numpy as np
+import pytest
+
+from coupling.dispersion import C_MU, T_L_COEFF, RandomWalk
+
+
+def test_tracers_spread_with_the_eddy_diffusivity():
+    """Tracers (no slip, so no eddy crossing) in homogeneous turbulence: each velocity component
+    has variance 2k/3 and ⟨x_i²⟩ = 2 D t with D = (2k/3) T_L, T_L = 0.15 k/ε (Taylor 1921: the
+    eddies last τ_e = 2 T_L, so x is a sum of t/τ_e independent steps u' τ_e).  20,000 tracers x
+    3 components: the variance estimates scatter by about sqrt(2/60000) = 0.6 %; 3 % is 5 sigma."""
+    k, eps = 2.0, 300.0
+    n = 20000
+    walk = RandomWalk(seed=1)
+    gid = np.arange(n)
+    T_L = T_L_COEFF * k / eps
+    dt = 2 * T_L / 20
+    x = np.zeros((n, 3))
+    steps = 800  # 40 eddy lifetimes
+    var_u = []
+    for i in range(steps):
+        u = walk.fluctuation(i * dt, gid, np.full(n, k), np.full(n, eps), np.zeros(n),
+                             np.full(n, 1e-9))
+        if i % 20 == 0:
+            var_u.append(np.mean(u**2))
+        x += u * dt
+    assert np.mean(var_u) == pytest.approx(2 * k / 3, rel=0.01)
+    D = 2 * k / 3 * T_L
+    assert np.mean(x**2) / (2 * steps * dt) == pytest.approx(D, rel=0.03)
+    assert walk.eddies == pytest.approx(n * 40, rel=0.01)
+
+
+def test_a_fast_particle_crosses_the_eddy_before_it_decays():
+    """t_int = min(τ_e, -τ_p ln(1 - L_e/(τ_p |u - v|))), L_e = C_μ^¾ k^{3/2}/ε."""
+    k, eps, tau = 1.0, 100.0, 1e-3
+    L_e = C_MU**0.75 * k**1.5 / eps
+    walk = RandomWalk()
+    slips = np.array([0.0, 2 * L_e / tau, 100 * L_e / tau])  # trapped, crossing, fast crossing
+    walk.fluctuation(0.0, np.arange(3), np.full(3, k), np.full(3, eps), slips, np.full(3, tau))
+    tau_e = 2 * T_L_COEFF * k / eps
+    expected = [tau_e, min(tau_e, -tau * np.log(1 - 0.5)), -tau * np.log(1 - 0.01)]
+    assert walk.t_end[:3] == pytest.approx(expected, rel=1e-12)
+    assert walk.t_end[2] < walk.t_end[1] < walk.t_end[0]
+
+
+def test_no_turbulence_no_fluctuation_and_a_restart_draws_the_same_eddies():
+    walk = RandomWalk(seed=5)
+    u0 = walk.fluctuation(0.0, np.arange(4), np.zeros(4), np.ones(4), np.zeros(4), np.ones(4))
+    assert np.all(u0 == 0.0)
+    k, e = np.full(6, 1.0), np.full(6, 10.0)
+    walk.fluctuation(0.0, np.arange(6), k, e, np.zeros(6), np.ones(6))
+    saved = walk.state()
+    a = walk.fluctuation(1.0, np.arange(6), k, e, np.zeros(6), np.ones(6))
+    other = RandomWalk(seed=99)
+    other.restore(saved)
+    b = other.fluctuation(1.0, np.arange(6), k, e, np.zeros(6), np.ones(6))
+    assert np.array_equal(a, b) and other.eddies == walk.eddies
