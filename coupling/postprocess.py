@@ -1,4 +1,6 @@
-"""Post-processing of run signals (fluid forces for now; contact maps and R* = v·p follow)."""
+"""Post-processing of run signals: fluid forces (peaks, Strouhal), particle files, and the
+particle-wall contacts of the FPP study (contact maps, uniformity, collision pressure, R* = v·p,
+radial texture)."""
 
 from __future__ import annotations
 
@@ -153,3 +155,23 @@ def ring_stats(rec: dict, radii, width: float, duration: float) -> dict:
         out["pressure"][i] = rec["impulse"][sel].sum() / (np.pi * (hi**2 - lo**2) * duration)
     out["removal"] = np.nan_to_num(out["speed"]) * out["pressure"]
     return out
+
+
+def radial_alignment(rec: dict, min_step: float = 1e-3) -> tuple[float, int]:
+    """How radial the particles' tracks over the workpiece are: the mean |cos θ| between the
+    radial direction and the step from one contact of a particle (same ``gid``) to its next one,
+    over steps longer than ``min_step`` (m), weighted by step length.  1 for purely radial
+    tracks, 0 for circumferential ones, 2/π = 0.64 for directions at random (the seed's "radial
+    texture", Figs. 9-11, as a number).  Returns (value, steps used); NaN without steps."""
+    order = np.lexsort((rec["t"], rec["gid"]))
+    g, x, y = rec["gid"][order], rec["x"][order], rec["y"][order]
+    same = g[1:] == g[:-1]
+    dx_, dy_ = (x[1:] - x[:-1])[same], (y[1:] - y[:-1])[same]
+    mx, my = (0.5 * (x[1:] + x[:-1]))[same], (0.5 * (y[1:] + y[:-1]))[same]
+    step = np.hypot(dx_, dy_)
+    r = np.hypot(mx, my)
+    keep = (step > min_step) & (r > 0)
+    if not keep.any():
+        return float("nan"), 0
+    cos = np.abs(dx_[keep] * mx[keep] + dy_[keep] * my[keep]) / (step[keep] * r[keep])
+    return float(np.average(cos, weights=step[keep])), int(keep.sum())

@@ -114,6 +114,7 @@ def analyse(run: Run, overlay: Run | None = None) -> dict:
         out["uniformity_cov_overlaid"] = pp.uniformity(x, y, R, RINGS, SECTORS)
         out["uniformity_poisson_floor_overlaid"] = (math.sqrt(RINGS * SECTORS / len(x))
                                                    if len(x) else float("nan"))
+    out["radial_alignment"], out["radial_alignment_steps"] = pp.radial_alignment(rec)
     centres = device.sample_points()
     pts = pp.sample_point_stats(rec, centres, device.SAMPLE_RADIUS, run.duration)
     rings = pp.ring_stats(rec, centres[0, :, 0], 2 * device.SAMPLE_RADIUS, run.duration)
@@ -243,6 +244,9 @@ def markdown(res: dict, files: list[str]) -> str:
     if "uniformity_cov_overlaid" in res:
         rows += [(f"CoV with {res['overlay_label']} overlaid", res["uniformity_cov_overlaid"]),
                  ("  its Poisson floor", res["uniformity_poisson_floor_overlaid"])]
+    rows += [("radial texture: mean abs cos(track, radial) of contact-to-contact steps "
+              "(1 radial, 0.64 random)", res.get("radial_alignment")),
+             ("  steps > 1 mm it is taken over", res.get("radial_alignment_steps"))]
     lines += [f"| {k} | {_fmt(v)} |" for k, v in rows]
     lines += ["", "Collision speed, pressure and R* = v p by radius (rings of 2 mm width):", "",
               "| r (mm) | contacts | speed (m/s) | v_n (m/s) | pressure (Pa) | R* |",

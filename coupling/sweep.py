@@ -226,6 +226,13 @@ def _ring_mean(res: dict, key: str, lo: float, hi: float) -> float:
     return float(v[sel].mean()) if sel.any() else float("nan")
 
 
+RADIAL = 0.8  # mean |cos| >= 0.8: the tracks run within about 37 degrees of radial on average
+
+
+def _fmt_or_na(v: float) -> str:
+    return f"{v:.2f}" if math.isfinite(v) else "n/a"
+
+
 def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
     """(the seed's conclusion, vansdem's number, verdict) for what these cases can test."""
     rows = []
@@ -274,8 +281,15 @@ def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
         rows.append(("with the 60 degree rotation overlaid the contact uniformity is best at D = 20 mm",
                      "CoV overlaid: " + ", ".join(f"D {k * 1e3:g} mm {v:.3f}" for k, v in sorted(overl.items())),
                      "reproduced" if abs(best - 0.02) < 1e-6 else f"not reproduced (best at {best * 1e3:g} mm)"))
+    ra = [r.get("radial_alignment", np.nan) for r in res]
+    steps = sum(int(r.get("radial_alignment_steps", 0)) for r in res)
+    ok = [v for v in ra if math.isfinite(v)]
     rows.append(("radial texture in the particle trajectories",
-                 "qualitative: see each case's particles.png", "not measured (no number defined)"))
+                 "mean abs cos(track, radial) of the tracks over the workpiece (1 radial, 0.64 at "
+                 f"random): {', '.join(_fmt_or_na(v) for v in ra)} ({steps} steps)",
+                 "not measured (no tracks)" if not ok else
+                 ("reproduced" if min(ok) >= RADIAL else
+                  f"not reproduced (below {RADIAL} in {sum(v < RADIAL for v in ok)} of {len(ok)} cases)")))
     return rows
 
 

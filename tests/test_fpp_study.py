@@ -73,6 +73,30 @@ def test_collision_pressure_is_the_summed_impulse_per_area_and_time():
     assert rings["count"][0] == 40 and rings["pressure"][0] == pytest.approx(40e-8 / (ring_area * 0.01))
 
 
+def test_radial_texture_is_one_for_radial_tracks_zero_for_rings_and_two_over_pi_at_random():
+    rng = np.random.default_rng(3)
+    n, k = 400, 6  # particles, contacts each
+    phi = rng.uniform(0, 2 * np.pi, n)
+    gid = np.repeat(np.arange(n), k)
+    t = np.tile(np.arange(k) * 1e-4, n)
+    r = 0.02 + np.tile(np.arange(k) * 0.005, n)
+    radial = fake_records(r * np.cos(np.repeat(phi, k)), r * np.sin(np.repeat(phi, k)), 0, 0, 0)
+    radial.update(gid=gid, t=t)
+    assert pp.radial_alignment(radial) == (pytest.approx(1.0, abs=1e-12), n * (k - 1))
+    ang = np.repeat(phi, k) + np.tile(np.arange(k) * 0.05, n)  # arcs at r = 50 mm
+    ring = fake_records(0.05 * np.cos(ang), 0.05 * np.sin(ang), 0, 0, 0)
+    ring.update(gid=gid, t=t)
+    assert pp.radial_alignment(ring)[0] < 0.03  # chords of 0.05 rad: |cos| = sin(0.025)
+    x0, y0 = rng.uniform(-0.05, 0.05, (2, n))
+    theta = rng.uniform(0, 2 * np.pi, (n, k))
+    xs = x0[:, None] + np.cumsum(0.003 * np.cos(theta), axis=1)
+    ys = y0[:, None] + np.cumsum(0.003 * np.sin(theta), axis=1)
+    rand = fake_records(xs.ravel(), ys.ravel(), 0, 0, 0)
+    rand.update(gid=gid, t=t)
+    assert pp.radial_alignment(rand)[0] == pytest.approx(2 / np.pi, abs=0.03)  # 2000 steps
+    assert math.isnan(pp.radial_alignment(fake_records([0.01], [0.0], 0, 0, 0))[0])
+
+
 def test_device_outlet_is_fitted_as_the_rim_cylinder_and_inlets_as_planes():
     """The outlet ring r = R_w of the device: axis z, radius 0.1 m to round-off; an inlet is a
     plane with its normal into the pipe (the inlet axis); the tool's wall is neither."""
@@ -211,6 +235,7 @@ def test_smoke_device_run_conserves_and_records(smoke_run):
     assert abs(s["Q_net"]) < 1e-7 * q_in
     assert abs(q_in - s["Q_outlet"]) < 2e-3 * q_in
     assert s["impacts"] > 0 and np.isfinite(s["v_max"]) and s["v_max"] < 60.0
+    assert s["dispersion"] == "random-walk" and s["dispersion_eddies"] > s["inserted"]
 
 
 def _area(V, F):
@@ -222,6 +247,7 @@ def test_smoke_device_run_reports(smoke_run):
     assert cli.main(["report", smoke_run]) == 0
     res = json.load(open(os.path.join(smoke_run, "report", "report.json")))
     rec = pp.load_impacts(os.path.join(smoke_run, "impacts.npz"), "workpiece", 0.015)
-    assert res["workpiece_contacts"] == len(rec["t"])
+    assert res["workpiece_contacts"] == len(rec["t"]) > 0  # the eddies bring them down
+    assert 0.0 <= res["radial_alignment"] <= 1.0 and res["radial_alignment_steps"] > 0
     assert sum(res["rings"]["count"]) <= len(rec["t"])
     assert res["flow_balance_rel"]["max"] < 2e-3
