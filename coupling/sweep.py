@@ -281,6 +281,24 @@ def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
         rows.append(("with the 60 degree rotation overlaid the contact uniformity is best at D = 20 mm",
                      "CoV overlaid: " + ", ".join(f"D {k * 1e3:g} mm {v:.3f}" for k, v in sorted(overl.items())),
                      "reproduced" if abs(best - 0.02) < 1e-6 else f"not reproduced (best at {best * 1e3:g} mm)"))
+    # the seed's Fig. 16: collision speed grows with r over the open space, jumps at the passage
+    rr = [np.asarray(r["sample_radius_m"]) for r in res]
+    t_open = [_trend(x[x < R_C], np.asarray(r["rings"]["speed"], float)[x < R_C])
+              for x, r in zip(rr, res)]
+    jump = [_ring_mean(r, "speed", R_C, 0.06) / _ring_mean(r, "speed", 0.02, R_C) for r in res]
+    ok_t = [v for v in t_open if math.isfinite(v)]
+    rows.append(("collision velocity rises linearly with r over the non-constrained space "
+                 "(r < 40 mm)", "rank correlation of ring speed with r, per case: "
+                 + ", ".join(_fmt_or_na(v) for v in t_open),
+                 "not measured (too few contacts)" if not ok_t else
+                 _verdict(float(np.median(ok_t)), True) + " (median)"))
+    ok_j = [v for v in jump if math.isfinite(v)]
+    rows.append(("collision velocity increases rapidly as the particles enter the passage",
+                 "mean ring speed at r = 40-60 mm / at 20-40 mm, per case: "
+                 + ", ".join(_fmt_or_na(v) for v in jump),
+                 "not measured (too few contacts)" if not ok_j else
+                 ("reproduced" if min(ok_j) > 1.0 else
+                  f"not reproduced (ratio <= 1 in {sum(v <= 1.0 for v in ok_j)} of {len(ok_j)} cases)")))
     ra = [r.get("radial_alignment", np.nan) for r in res]
     steps = sum(int(r.get("radial_alignment_steps", 0)) for r in res)
     ok = [v for v in ra if math.isfinite(v)]
