@@ -218,7 +218,9 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
                 say(f"[vansdem] fluid spin-up {i}/{n} t = {cm.fluid.t:.5g} | elapsed {el:.0f} s")
                 last = now
 
+        t_spin = time.perf_counter()
         summary["spinup_steps"] = cm.spin_up(progress)
+        summary["wall_spinup_s"] = time.perf_counter() - t_spin  # part of wall_coupled_s.fluid
         write(dem.t)
     last = time.perf_counter()
     for n in range(first, n_steps + 1):

@@ -33,6 +33,7 @@ class RandomWalk:
         self.u_prime = np.zeros((0, 3))
         self.t_end = np.zeros(0)
         self.eddies = 0  # eddies drawn so far
+        self.short_eddies = 0  # of those, shorter than the coupling step (amplitude scaled)
 
     def _grow(self, n_gid: int) -> None:
         if n_gid > len(self.t_end):
@@ -43,23 +44,32 @@ class RandomWalk:
             self.u_prime, self.t_end = u, t
 
     def fluctuation(self, t: float, gid: np.ndarray, k: np.ndarray, eps: np.ndarray,
-                    u_rel: np.ndarray, tau_p: np.ndarray) -> np.ndarray:
-        """u' (n, 3) of the particles ``gid`` at time ``t``; those whose eddy has expired meet a
-        new one, from the local k, ε (floored at 0), |u - v| ``u_rel`` and Stokes time ``tau_p``."""
+                    u_rel: np.ndarray, tau_p: np.ndarray, dt: float = 0.0) -> np.ndarray:
+        """u' (n, 3) of the particles ``gid`` at time ``t``, held for the coupling step ``dt``;
+        those whose eddy has expired meet a new one, from the local k, ε (floored at 0),
+        |u - v| ``u_rel`` and Stokes time ``tau_p``.  An eddy shorter than the step (near walls,
+        where ε is large) is felt for the whole step, so its amplitude is scaled by
+        √(t_int/dt): the dispersion u'² t_int per eddy stays right."""
         self._grow(int(gid.max()) + 1 if len(gid) else 0)
         idx = np.flatnonzero(self.t_end[gid] <= t)
         new = gid[idx]
         if len(new):
             kk = np.maximum(k[idx], 0.0)
             ee = np.maximum(eps[idx], 1e-30)
-            self.u_prime[new] = self.rng.standard_normal((len(new), 3)) * np.sqrt(2.0 * kk / 3.0)[:, None]
+            zeta = self.rng.standard_normal((len(new), 3))
             tau_e = 2.0 * T_L_COEFF * kk / ee
             L_e = C_MU**0.75 * kk**1.5 / ee
             ratio = L_e / np.maximum(tau_p[idx] * u_rel[idx], 1e-300)
             with np.errstate(divide="ignore", invalid="ignore"):
                 t_cross = np.where(ratio < 1.0, -tau_p[idx] * np.log1p(-np.minimum(ratio, 1.0)),
                                    np.inf)
-            self.t_end[new] = t + np.minimum(tau_e, t_cross)
+            t_int = np.minimum(tau_e, t_cross)
+            amp = np.sqrt(2.0 * kk / 3.0)
+            if dt > 0:
+                amp = amp * np.sqrt(np.minimum(1.0, t_int / dt))
+                self.short_eddies += int(np.count_nonzero(t_int < dt))
+            self.u_prime[new] = zeta * amp[:, None]
+            self.t_end[new] = t + t_int
             self.eddies += len(new)
         return self.u_prime[gid]
 
@@ -68,10 +78,10 @@ class RandomWalk:
         rng = json.dumps(self.rng.bit_generator.state).encode()
         return {"dispersion_u": self.u_prime.copy(), "dispersion_t": self.t_end.copy(),
                 "dispersion_rng": np.frombuffer(rng, dtype=np.uint8).copy(),
-                "dispersion_eddies": np.array([self.eddies])}
+                "dispersion_eddies": np.array([self.eddies, self.short_eddies])}
 
     def restore(self, d: dict) -> None:
         self.u_prime = d["dispersion_u"].copy()
         self.t_end = d["dispersion_t"].copy()
         self.rng.bit_generator.state = json.loads(bytes(d["dispersion_rng"]).decode())
-        self.eddies = int(d["dispersion_eddies"][0])
+        self.eddies, self.short_eddies = (int(v) for v in d["dispersion_eddies"])

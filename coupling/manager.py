@@ -333,7 +333,7 @@ class CouplingManager:
             tau_p = ps.mass[:n] / (3 * np.pi * self.mu * 2 * ps.radius[:n])  # Stokes
             u_rel = np.linalg.norm(u - ps.v[:n], axis=1)
             u_prime = self.walk.fluctuation(self.dem.t, ps.gid[:n], ke[:, 0], ke[:, 1], u_rel,
-                                            tau_p)
+                                            tau_p, dt_f)
             u = u + u_prime
         t1 = time.perf_counter()
         T.fields += t1 - t0
@@ -469,4 +469,5 @@ class CouplingManager:
                 "relocated_by_tree_search": self.loc.searches,
                 "dispersion": self.config.dispersion,
                 "dispersion_eddies": 0 if self.walk is None else self.walk.eddies,
+                "dispersion_eddies_shorter_than_step": 0 if self.walk is None else self.walk.short_eddies,
                 "wall_coupled_s": self.times.as_dict()}

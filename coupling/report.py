@@ -115,6 +115,10 @@ def analyse(run: Run, overlay: Run | None = None) -> dict:
         out["uniformity_poisson_floor_overlaid"] = (math.sqrt(RINGS * SECTORS / len(x))
                                                    if len(x) else float("nan"))
     out["radial_alignment"], out["radial_alignment_steps"] = pp.radial_alignment(rec)
+    last = _last_particles(run.dir)
+    if last is not None and len(last.get("x", ())):  # how far down the passage they got
+        r = np.hypot(last["x"][:, 0], last["x"][:, 1])
+        out["particles_beyond_80mm_fraction"] = float(np.mean(r > FAR))
     centres = device.sample_points()
     pts = pp.sample_point_stats(rec, centres, device.SAMPLE_RADIUS, run.duration)
     rings = pp.ring_stats(rec, centres[0, :, 0], 2 * device.SAMPLE_RADIUS, run.duration)
@@ -123,6 +127,9 @@ def analyse(run: Run, overlay: Run | None = None) -> dict:
     out["rings"] = {k: v.tolist() for k, v in rings.items()}
     out["monitor_speed_m_s"] = {k: float(h[k][-1]) for k in h if k[0] == "U" and k[1:].isdigit()}
     return out
+
+
+FAR = 0.08  # m: 2/3 of the way down the passage (r = 40 ... 100 mm)
 
 
 def _last_particles(run_dir: str) -> dict | None:
@@ -238,6 +245,8 @@ def markdown(res: dict, files: list[str]) -> str:
             ("outlet mean velocity (m/s)", res.get("outlet_mean_velocity_m_s")),
             ("particles carried out (total)", res.get("particles_out_total")),
             ("particles carried out per second (second half)", res.get("particles_out_per_s")),
+            ("fraction of the particles beyond r = 80 mm at the end",
+             res.get("particles_beyond_80mm_fraction")),
             ("contacts on the workpiece", res["workpiece_contacts"]),
             ("contact uniformity CoV (5 x 12 sectors)", res["uniformity_cov"]),
             ("  its Poisson floor sqrt(60/N)", res["uniformity_poisson_floor"])]

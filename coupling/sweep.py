@@ -250,9 +250,16 @@ def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
                  ("reproduced" if c < 1.0 else "not reproduced")))
     if len(set(mu)) >= 3:
         out = [r.get("particles_out_per_s", np.nan) for r in res]
-        t = _trend(mu, out)
-        rows.append(("higher viscosity carries more particles out of the passage",
-                     f"Spearman rank correlation of particles out per s with mu: {t:.2f}",
+        if all(v > 0 for v in out):
+            t = _trend(mu, out)
+            what = f"Spearman rank correlation of particles out per s with mu: {t:.2f}"
+        else:  # the window ended before the particles reached the outlet in some case
+            far = [r.get("particles_beyond_80mm_fraction", np.nan) for r in res]
+            t = _trend(mu, far)
+            what = ("no steady particle outflow within the window in every case; the fraction of "
+                    "the particles beyond r = 80 mm at the end instead ("
+                    + ", ".join(_fmt_or_na(v) for v in far) + f"): rank correlation with mu {t:.2f}")
+        rows.append(("higher viscosity carries more particles out of the passage", what,
                      _verdict(t, True)))
         uo = [r.get("outlet_mean_velocity_m_s", np.nan) for r in res]
         t = _trend(mu, uo)
