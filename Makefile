@@ -34,12 +34,15 @@ bench: setup
 	$(PY) benchmarks/turbulence_channel.py
 	$(PY) benchmarks/turbulence_bfs.py
 	$(PY) benchmarks/coupled_cost.py
+	$(PY) benchmarks/fluid_peer.py
+	$(PY) benchmarks/fpp_paper_timing.py
 
 bench-quick: setup
 	$(PY) benchmarks/fluid_dfg.py --quick
 	$(PY) benchmarks/dem_peer.py --quick
 	$(PY) benchmarks/turbulence_channel.py --quick
 	$(PY) benchmarks/turbulence_bfs.py --quick
+	$(PY) benchmarks/fluid_peer.py --quick --out results/bench-quick
 
 clean:
 	rm -rf results .venv-latest

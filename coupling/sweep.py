@@ -261,10 +261,21 @@ def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
                     + ", ".join(_fmt_or_na(v) for v in far) + f"): rank correlation with mu {t:.2f}")
         rows.append(("higher viscosity carries more particles out of the passage", what,
                      _verdict(t, True)))
-        uo = [r.get("outlet_mean_velocity_m_s", np.nan) for r in res]
-        t = _trend(mu, uo)
-        rows.append(("the outlet fluid velocity falls with viscosity",
-                     f"rank correlation of the mean outlet velocity with mu: {t:.2f}", _verdict(t, False)))
+        uo = np.asarray([r.get("outlet_mean_velocity_m_s", np.nan) for r in res], float)
+        if np.all(np.isfinite(uo)) and np.ptp(uo) <= 1e-3 * np.mean(uo):
+            u0 = [r["monitor_speed_m_s"].get("U0", np.nan) for r in res]
+            t = _trend(mu, u0)
+            rows.append(("the outlet fluid velocity falls with viscosity",
+                         f"the mean outlet velocity is {np.mean(uo):.4g} m/s in every case (the "
+                         "inflow over the outlet area, fixed by continuity), so the seed's must "
+                         "be a local one; the speed at the passage probe (r = 70 mm, mid-gap): "
+                         + ", ".join(_fmt_or_na(v) for v in u0)
+                         + f" m/s, rank correlation with mu {t:.2f}", _verdict(t, False)))
+        else:
+            t = _trend(mu, uo)
+            rows.append(("the outlet fluid velocity falls with viscosity",
+                         f"rank correlation of the mean outlet velocity with mu: {t:.2f}",
+                         _verdict(t, False)))
         for key, what in (("speed", "collision velocity"), ("pressure", "collision pressure")):
             t_in = _trend(mu, [_ring_mean(r, key, 0.0, R_C) for r in res])
             t_out = _trend(mu, [_ring_mean(r, key, 0.05, 0.1) for r in res])
@@ -349,9 +360,14 @@ def write_sweep_report(name: str, out: str, cases, results: dict, base: dict) ->
     mu = [results[c.name]["viscosity"] for c in cases]
     if len(set(mu)) >= 2:
         fig, ax = plt.subplots(figsize=(5.5, 3.8))
-        ax.plot(mu, [results[c.name].get("particles_out_per_s", np.nan) for c in cases], "o-",
-                label="particles out per s")
-        ax.set(xlabel="viscosity (Pa s)", ylabel="particles out per s")
+        out_s = [results[c.name].get("particles_out_per_s", np.nan) for c in cases]
+        if all(v > 0 for v in out_s):
+            ax.plot(mu, out_s, "o-", label="particles out per s")
+            ax.set(xlabel="viscosity (Pa s)", ylabel="particles out per s")
+        else:  # no steady outflow within the window: how far down the passage they got
+            ax.plot(mu, [results[c.name].get("particles_beyond_80mm_fraction", np.nan)
+                         for c in cases], "o-", label="particles beyond r = 80 mm (fraction)")
+            ax.set(xlabel="viscosity (Pa s)", ylabel="fraction beyond r = 80 mm at the end")
         ax2 = ax.twinx()
         ax2.plot(mu, [results[c.name].get("outlet_mean_velocity_m_s", np.nan) for c in cases],
                  "s--", color="C1", label="outlet velocity")
@@ -363,13 +379,16 @@ def write_sweep_report(name: str, out: str, cases, results: dict, base: dict) ->
         plt.close(fig)
     rows = conclusions(cases, results, base)
     lines = [f"# Sweep {name}", "", "| case | contacts | CoV | CoV overlaid | out per s | "
-             "outlet velocity (m/s) | inlets-outlet imbalance (%) | report |", "|---|---|---|---|---|---|---|---|"]
+             "beyond r = 80 mm | radial texture | outlet velocity (m/s) | "
+             "inlets-outlet imbalance (%) | report |", "|---|---|---|---|---|---|---|---|---|---|"]
     for c in cases:
         r = results[c.name]
         fmt = lambda v: "n/a" if v is None or not math.isfinite(v) else f"{v:.4g}"  # noqa: E731
         lines.append(f"| {c.name} | {r['workpiece_contacts']} | {fmt(r['uniformity_cov'])} | "
                      f"{fmt(r.get('uniformity_cov_overlaid', float('nan')))} | "
                      f"{fmt(r.get('particles_out_per_s', float('nan')))} | "
+                     f"{fmt(r.get('particles_beyond_80mm_fraction', float('nan')))} | "
+                     f"{fmt(r.get('radial_alignment', float('nan')))} | "
                      f"{fmt(r.get('outlet_mean_velocity_m_s', float('nan')))} | "
                      f"{fmt(r.get('flow_balance_rel', {}).get('max', float('nan')) * 100)} | "
                      f"[{c.name}]({c.name}/report/report.md) |")
