@@ -226,6 +226,7 @@ def _ring_mean(res: dict, key: str, lo: float, hi: float) -> float:
     return float(v[sel].mean()) if sel.any() else float("nan")
 
 
+MIN_OUT = 30  # particles out of the passage in a case before its outflow rate means anything
 RADIAL = 0.8  # mean |cos| >= 0.8: the tracks run within about 37 degrees of radial on average
 
 
@@ -250,13 +251,13 @@ def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
                  ("reproduced" if c < 1.0 else "not reproduced")))
     if len(set(mu)) >= 3:
         out = [r.get("particles_out_per_s", np.nan) for r in res]
-        if all(v > 0 for v in out):
+        if all(r.get("particles_out_total", 0) >= MIN_OUT for r in res):
             t = _trend(mu, out)
             what = f"Spearman rank correlation of particles out per s with mu: {t:.2f}"
         else:  # the window ended before the particles reached the outlet in some case
             far = [r.get("particles_beyond_80mm_fraction", np.nan) for r in res]
             t = _trend(mu, far)
-            what = ("no steady particle outflow within the window in every case; the fraction of "
+            what = (f"fewer than {MIN_OUT} particles out within the window in some case; the fraction of "
                     "the particles beyond r = 80 mm at the end instead ("
                     + ", ".join(_fmt_or_na(v) for v in far) + f"): rank correlation with mu {t:.2f}")
         rows.append(("higher viscosity carries more particles out of the passage", what,
@@ -361,7 +362,7 @@ def write_sweep_report(name: str, out: str, cases, results: dict, base: dict) ->
     if len(set(mu)) >= 2:
         fig, ax = plt.subplots(figsize=(5.5, 3.8))
         out_s = [results[c.name].get("particles_out_per_s", np.nan) for c in cases]
-        if all(v > 0 for v in out_s):
+        if all(results[c.name].get("particles_out_total", 0) >= MIN_OUT for c in cases):
             ax.plot(mu, out_s, "o-", label="particles out per s")
             ax.set(xlabel="viscosity (Pa s)", ylabel="particles out per s")
         else:  # no steady outflow within the window: how far down the passage they got
