@@ -105,8 +105,12 @@ def run_openfoam(level: int, n: int, root: str) -> dict:
 
 def time_at_error(rows: list[dict], key: str, err: float) -> float:
     """Wall time of a curve (rows of one code and scheme) at error ``err``, interpolated
-    log-log between the two levels around it; NaN outside the curve's range."""
+    log-log between the two levels around it; minus the cheapest level's time when every level
+    is more accurate than ``err`` (the time at ``err`` is at most that); NaN when no level is
+    that accurate."""
     pts = sorted((r[key], r["wall_s"]) for r in rows if r[key] > 0)
+    if pts and err > pts[-1][0]:  # even the coarsest level is more accurate: an upper bound
+        return -min(t for _, t in pts)
     for (e1, t1), (e2, t2) in zip(pts, pts[1:]):
         if e1 <= err <= e2:
             if e1 == e2:
@@ -126,8 +130,9 @@ def ratios(rows: list[dict]) -> list[dict]:
             for key in ("err_cD", "err_cL"):
                 t = time_at_error(vd, key, r[key])
                 out.append(dict(scheme=scheme, openfoam_level=r["level"], quantity=key[4:],
-                                error=r[key], openfoam_s=r["wall_s"], vansdem_s=t,
-                                ratio=r["wall_s"] / t if t == t else float("nan")))
+                                error=r[key], openfoam_s=r["wall_s"], vansdem_s=abs(t),
+                                bound=t < 0,
+                                ratio=r["wall_s"] / abs(t) if t == t else float("nan")))
     return out
 
 
@@ -162,14 +167,14 @@ def markdown(rows: list[dict], rat: list[dict], path: str) -> None:
         lines.append(f"| {r['code']} | {r['scheme']} | {r['level']} | {r['cells']} | {r['dofs']} | "
                      f"{r['wall_s']:.3g} | {r['cD']:.6f} | {r['cL']:.6f} | {r['err_cD']:.2e} | "
                      f"{r['err_cL']:.2e} |")
-    lines += ["", "Wall-time ratio OpenFOAM / vansdem at OpenFOAM's error (n/a: vansdem's curve "
-              "does not span that error; below its coarsest error vansdem is already more "
-              "accurate than that OpenFOAM level at a lower cost, or not, see the table):", "",
+    lines += ["", "Wall-time ratio OpenFOAM / vansdem at OpenFOAM's error (>=: vansdem's "
+              "coarsest level is already more accurate, so the ratio is at least that; n/a: no "
+              "vansdem level is that accurate):", "",
               "| vansdem scheme | OpenFOAM level | quantity | error | OpenFOAM (s) | vansdem (s) | ratio |",
               "|---|---|---|---|---|---|---|"]
     for q in rat:
         vs = "n/a" if q["vansdem_s"] != q["vansdem_s"] else f"{q['vansdem_s']:.3g}"
-        ra = "n/a" if q["ratio"] != q["ratio"] else f"{q['ratio']:.3g}"
+        ra = "n/a" if q["ratio"] != q["ratio"] else (">= " if q["bound"] else "") + f"{q['ratio']:.3g}"
         lines.append(f"| {q['scheme']} | {q['openfoam_level']} | {q['quantity']} | "
                      f"{q['error']:.2e} | {q['openfoam_s']:.3g} | {vs} | {ra} |")
     with open(path, "w") as f:

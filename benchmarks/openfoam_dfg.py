@@ -5,8 +5,10 @@ four O-grid blocks from the cylinder's quarter arcs to the square's sides, grade
 cylinder, and one block downstream to x = 2.2, graded towards the cylinder; ``n`` cells along
 each quarter arc and across the channel, ``n`` radially, ``4 n`` downstream.  Inlet: the
 parabola U = 4 U_m y (H - y) / H² with U_m = 0.3, set face by face from the mesh.  Steady
-``simpleFoam``, laminar, ν = 1e-3, SIMPLEC, second-order schemes (linear gradients, linearUpwind
-convection, linear corrected Laplacians), residuals to ``tol``; ``forceCoeffs`` with
+``simpleFoam``, laminar, ν = 1e-3, SIMPLEC (U relaxed by 0.7 and one non-orthogonal corrector:
+the usual 0.9 without correctors diverged at n = 64, where the O-grid's corners reach 46
+degrees), second-order schemes (linear gradients, linearUpwind convection, linear corrected
+Laplacians), residuals to ``tol``; ``forceCoeffs`` with
 U_mean = 0.2, D = 0.1.  Run on ``ranks`` ranks with hierarchical decomposition (Debian's
 scotch/metis are stubs).  Only ``simpleFoam``'s wall time is reported (no meshing).
 
@@ -168,10 +170,10 @@ snGradSchemes { default corrected; }
 }}
 SIMPLE
 {{
-    consistent yes; nNonOrthogonalCorrectors 0;
+    consistent yes; nNonOrthogonalCorrectors 1;
     residualControl {{ p {tol}; U {tol}; }}
 }}
-relaxationFactors {{ equations {{ U 0.9; }} fields {{ p 1; }} }}
+relaxationFactors {{ equations {{ U 0.7; }} fields {{ p 1; }} }}
 """)
     _write(case, "system/decomposeParDict", "dictionary", f"""numberOfSubdomains {ranks};
 method hierarchical;
