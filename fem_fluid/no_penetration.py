@@ -7,8 +7,8 @@ makes the discrete flux ∮ u·n ds = Σ_i u_i·∫φ_i n ds through the wall ex
 polygonal wall bends (edges and corners included), which a Nitsche term on the facet normals does
 not (it leaked 1-2 % of a pipe's flow through its wall).  The constraint is imposed algebraically,
 by the penalty β_i (u_i·N_i) N_i on the node's momentum rows, with β_i = κ x the largest diagonal
-entry of those rows: the constraint then holds to ~1/κ of the unconstrained normal velocity, as a
-strong condition would, while the tangential components keep their natural traction (zero for
+entry of those rows: the constraint then holds to ~1/κ of the unconstrained normal velocity
+(κ = 1e6 with a direct solver, as a strong condition would; 1e3 with an iterative one), while the tangential components keep their natural traction (zero for
 slip, the log law for a wall function).
 """
 
@@ -20,7 +20,10 @@ import ufl
 from . import _dolfinx as dx
 from .errors import FluidError
 
-KAPPA = 1e6
+KAPPA = 1e6  # with a direct solver
+# Krylov solvers with AMG/Schur preconditioners stall on rows 1e6 x stiffer than their
+# neighbours (GMRES hit its 1000 iterations in the device's first step); 1e3 keeps them converging
+KAPPA_ITERATIVE = 1e3
 
 
 class NodalNoPenetration:

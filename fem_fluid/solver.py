@@ -24,6 +24,7 @@ from . import _dolfinx as dx
 from . import vans
 from .boundary import BoundaryConditions, BoundarySpec
 from .errors import FluidError
+from .no_penetration import KAPPA_ITERATIVE
 from .params import FluidParams
 
 PETSc = dx.PETSc
@@ -299,6 +300,8 @@ class FluidSolver:
             limit = so.direct_max_dofs if self.gdim == 2 else so.direct_max_dofs // 4
             preset = "direct" if n <= limit else "iterative"
         self.preset = preset
+        if self.bc.no_penetration is not None and preset != "direct":
+            self.bc.no_penetration.kappa = KAPPA_ITERATIVE
         opts = {"snes_type": "newtonls", "snes_linesearch_type": "basic"}
         if so.jacobian_lag > 1:  # modified Newton: keep Jacobian and factorisation across steps
             opts.update(snes_lag_jacobian=so.jacobian_lag, snes_lag_jacobian_persists=True,
