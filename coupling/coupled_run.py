@@ -73,6 +73,22 @@ def _plane_or_cylinder(key, V, F, centre_of_domain):
     raise SceneError(f"{key}: must be a plane or a cylindrical boundary")
 
 
+def _outlet(key, V, F, centre_of_domain):
+    """An outlet as :func:`_plane_or_cylinder`, a cylinder taken at the smallest distance of its
+    facets' planes from the axis: the facets are chords inside the vertices' circle, and a
+    particle that has crossed one has left the fluid mesh, so it must be gone by then (at the
+    vertices' radius it would spend steps outside the mesh, without fluid forces)."""
+    region = _plane_or_cylinder(key, V, F, centre_of_domain)
+    if len(region) == 2:
+        return region
+    c, ax, _ = region
+    a, b, d = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    nrm = np.cross(b - a, d - a)
+    nrm -= np.outer(nrm @ ax, ax)  # the facets' normals, perpendicular to the axis
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    return c, ax, float(np.min(np.abs(np.einsum("ij,ij->i", a - c, nrm))))
+
+
 def _insertion_disk(spec, tri: dict, centre) -> Disk:
     """The disk of a plane boundary's area around its centroid, normal into the domain, less
     the largest particle radius."""
@@ -114,7 +130,7 @@ def build_dem(sc: Scene, tm, comm) -> tuple[DEMSolver, list]:
             V, F = tri[name]
             walls.triangles(V, F, material=wm, tag=name)
         for name in P.outlets:
-            outlets.append(_plane_or_cylinder(f"particles.outlets = {name!r}", *tri[name], centre))
+            outlets.append(_outlet(f"particles.outlets = {name!r}", *tri[name], centre))
     for pl in P.planes:
         walls.plane(pl["point"], pl["normal"], material=wm, tag="plane")
     ps = ParticleSet()

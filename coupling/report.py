@@ -240,7 +240,8 @@ def markdown(res: dict, files: list[str]) -> str:
     rows = [("inflow (m³/s)", res.get("inflow_m3_s")),
             ("inlets - outlet imbalance, last step (%)", fb.get("last", float("nan")) * 100),
             ("inlets - outlet imbalance, worst step (%)", fb.get("max", float("nan")) * 100),
-            ("imbalance over all listed boundaries, worst (%)",
+            ("fluid-phase flux out over all listed boundaries, worst (% of inflow; it equals "
+             "the volume rate of particles entering, which displace fluid)",
              res.get("flow_balance_all_boundaries_rel", float("nan")) * 100),
             ("outlet mean velocity (m/s)", res.get("outlet_mean_velocity_m_s")),
             ("particles carried out (total)", res.get("particles_out_total")),

@@ -12,7 +12,7 @@ import pytest
 
 from coupling import cli
 from coupling import postprocess as pp
-from coupling.coupled_run import _plane_or_cylinder
+from coupling.coupled_run import _outlet, _plane_or_cylinder
 from coupling.scene import SceneError
 from coupling.sweep import case_texts, dump_toml, load_sweep
 from dem.io import save_records, write_vtk
@@ -111,6 +111,12 @@ def test_device_outlet_is_fitted_as_the_rim_cylinder_and_inlets_as_planes():
     assert n @ d == pytest.approx(1.0, abs=1e-9)
     with pytest.raises(SceneError, match="plane or a cylindrical"):
         _plane_or_cylinder("particles.outlets = 'wall'", *tri["wall"], centre)
+    # the DEM removes particles on the facets' innermost plane, inside the vertices' circle, so
+    # a particle is gone before its centre leaves the mesh (no steps without fluid forces)
+    V, F = tri["outlet"]
+    r_in = _outlet("outlet", V, F, centre)[2]
+    centroid_r = np.hypot(*V[F].mean(axis=1)[:, :2].T)
+    assert 0.99 * device.R_W < r_in < device.R_W and np.all(centroid_r >= r_in - 1e-12)
 
 
 def fake_run(d, scene_text, contacts: int, seed=0, out_rate=2e4, q_out=0.0069 * 3 * (1 - 1e-3)):
@@ -219,10 +225,11 @@ def smoke_run(tmp_path_factory):
 
 def test_smoke_device_run_conserves_and_records(smoke_run):
     """The coarse device with the seed's particles and forces, 10 ms after a 15 ms spin-up:
-    every particle inserted is in the device or counted out; the inflow is 3 x 22 m/s x the
-    inlet areas (the inlets own their rims); the volume flux over all boundaries balances to the
-    solver's tolerance, inlets against the outlet to the rim's leak through the pipe-wall chords
-    (0.11 %); the exchange balances to round-off."""
+    every particle inserted is in the device or counted out, and none is ever outside the fluid
+    mesh (the outlet removes them on its facets' innermost plane); the inflow is 3 x 22 m/s x the
+    inlet areas (the inlets own their rims); the fluid-phase flux over all boundaries balances the
+    particles' volume to the solver's tolerance, inlets against the outlet to the rim's leak
+    through the pipe-wall chords (0.11 %); the exchange balances to round-off."""
     s = json.load(open(os.path.join(smoke_run, "summary.json")))
     assert s["inserted"] == pytest.approx(3 * 2e4 * 0.010, abs=3)
     assert s["particles"] + s["particles_removed"] == s["inserted"]
@@ -231,8 +238,15 @@ def test_smoke_device_run_conserves_and_records(smoke_run):
     _, path, _ = generate("fpp", {"level": "coarse"})
     a = sum(_area(*read_gmsh(path)[f"inlet_{k}"]) for k in (1, 2, 3))
     q_in = -(s["Q_inlet_1"] + s["Q_inlet_2"] + s["Q_inlet_3"])
-    assert q_in == pytest.approx(22.0 * a, rel=1e-9)
-    assert abs(s["Q_net"]) < 1e-7 * q_in
+    # the fluid-phase flux ∫ α_f u·n falls short of U A by the solids fraction of the inlet cells
+    # (a few 100 µm particles, 5e-13 m³ each, in cells of about 1e-7 m³: 1e-6 at most here)
+    assert q_in == pytest.approx(22.0 * a, rel=1e-5) and q_in <= 22.0 * a * (1 + 1e-12)
+    # ∫ α_f u·n over all boundaries = -d/dt ∫ α_f: the volume of the particles inserted in the
+    # last step (3 of them per step: 6e4/s x 5e-5 s) less those removed, per second
+    h = np.genfromtxt(os.path.join(smoke_run, "history.csv"), delimiter=",", names=True)
+    dn = h["particles"][-1] - h["particles"][-2]
+    vp = 4 / 3 * np.pi * 50e-6**3
+    assert abs(s["Q_net"] - vp * dn / (h["t"][-1] - h["t"][-2])) < 1e-7 * q_in
     assert abs(q_in - s["Q_outlet"]) < 2e-3 * q_in
     assert s["impacts"] > 0 and np.isfinite(s["v_max"]) and s["v_max"] < 60.0
     assert s["dispersion"] == "random-walk" and s["dispersion_eddies"] > s["inserted"]
