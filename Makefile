@@ -23,9 +23,11 @@ test: setup
 	$(PY) -m pytest -q tests
 	$(MPIEXEC) -n 2 $(PY) -m pytest -q -m mpi tests
 
+# one process per test file: in one process the 0.11 wheel crashed after ~200 tests (a
+# std::vector max_size error in locate_dofs_topological, then a segfault; not yet traced)
 test-latest: setup
 	@venv=$$(bash scripts/venv-latest.sh | tail -n 1) && \
-	  $$venv/bin/python -m pytest -q tests && \
+	  for f in tests/test_*.py; do $$venv/bin/python -m pytest -q $$f || exit 1; done && \
 	  $$venv/bin/mpirun -n 2 $$venv/bin/python -m pytest -q -m mpi tests
 
 bench: setup
