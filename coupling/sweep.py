@@ -230,6 +230,11 @@ MIN_OUT = 30  # particles out of the passage in a case before its outflow rate m
 RADIAL = 0.8  # mean |cos| >= 0.8: the tracks run within about 37 degrees of radial on average
 
 
+def _outflow_measured(results) -> bool:
+    """Every case let enough particles out of the passage for a rate to mean something."""
+    return all(r.get("particles_out_total", 0) >= MIN_OUT for r in results)
+
+
 def _fmt_or_na(v: float) -> str:
     return f"{v:.2f}" if math.isfinite(v) else "n/a"
 
@@ -251,7 +256,7 @@ def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
                  ("reproduced" if c < 1.0 else "not reproduced")))
     if len(set(mu)) >= 3:
         out = [r.get("particles_out_per_s", np.nan) for r in res]
-        if all(r.get("particles_out_total", 0) >= MIN_OUT for r in res):
+        if _outflow_measured(res):
             t = _trend(mu, out)
             what = f"Spearman rank correlation of particles out per s with mu: {t:.2f}"
         else:  # the window ended before the particles reached the outlet in some case
@@ -362,7 +367,7 @@ def write_sweep_report(name: str, out: str, cases, results: dict, base: dict) ->
     if len(set(mu)) >= 2:
         fig, ax = plt.subplots(figsize=(5.5, 3.8))
         out_s = [results[c.name].get("particles_out_per_s", np.nan) for c in cases]
-        if all(results[c.name].get("particles_out_total", 0) >= MIN_OUT for c in cases):
+        if _outflow_measured(results[c.name] for c in cases):
             ax.plot(mu, out_s, "o-", label="particles out per s")
             ax.set(xlabel="viscosity (Pa s)", ylabel="particles out per s")
         else:  # no steady outflow within the window: how far down the passage they got
