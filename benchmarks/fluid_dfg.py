@@ -24,7 +24,7 @@ import fem_fluid as ff  # noqa: E402  (first: MPI before petsc4py)
 import numpy as np  # noqa: E402
 
 from _common import write_csv  # noqa: E402
-from coupling.postprocess import strouhal  # noqa: E402
+from coupling.postprocess import shedding  # noqa: E402
 from fem_fluid import _dolfinx as dx  # noqa: E402
 from meshes.benchmarks import dfg_2d  # noqa: E402
 
@@ -70,13 +70,10 @@ def run_2d2(comm, element, level, order, end_time, dt=0.01):
         cd.append(F[0])
         cl.append(F[1])
     wall = time.perf_counter() - t0
-    t, cd, cl = map(np.array, (t, cd, cl))
-    late = t >= end_time / 2
-    St = strouhal(t, cl, 0.1, 1.0, t_from=end_time / 2)
-    return dict(element=element, level=level, dofs=s.num_dofs, ranks=comm.size, dt=dt,
-                end_time=end_time, wall_s=wall, wall_per_time_unit=wall / end_time,
-                St=St if St is not None else float("nan"), cD_max=cd[late].max(),
-                cL_max=cl[late].max(), newton=s.stats.newton_iterations)
+    return dict(element=element, level=level, cells=tm.num_cells(), dofs=s.num_dofs,
+                ranks=comm.size, dt=dt, end_time=end_time, wall_s=wall, wall_per_time_unit=wall / end_time,
+                newton=s.stats.newton_iterations,
+                **shedding(t, cd, cl, 0.1, 1.0, t_from=end_time / 2))
 
 
 def plot(rows, path):
@@ -139,7 +136,8 @@ def main(argv=None):
     if comm.rank == 0:
         write_csv(os.path.join(args.out, f"fluid_dfg_2d2{suffix}.csv"), rows2,
                   ["element", "level", "dofs", "ranks", "dt", "end_time", "wall_s",
-                   "wall_per_time_unit", "St", "cD_max", "cL_max", "newton"], digits=10)
+                   "wall_per_time_unit", "St", "cD_max", "cL_max", "cL_max_drift", "newton"],
+                  digits=10)
         say(f"results in {args.out}")
 
 

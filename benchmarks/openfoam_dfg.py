@@ -27,6 +27,7 @@ import time
 BASHRC = "/usr/share/openfoam/etc/bashrc"
 H, L, XC, YC, R = 0.41, 2.2, 0.2, 0.2, 0.05
 NU, U_M, U_MEAN = 1e-3, 0.3, 0.2
+U_MAX_2D2 = 1.5  # DFG 2D-2: U_mean = 1, Re = 100
 DZ = 0.01  # the one cell's thickness
 
 HEADER = """FoamFile
@@ -137,44 +138,24 @@ def inlet_face_centres_y(case: str) -> list[float]:
     return [sum(pts[v][1] for v in faces[f]) / len(faces[f]) for f in range(s0, s0 + n)]
 
 
-def write_case(case: str, n: int, ranks: int, tol: float = 1e-8, max_iter: int = 20000) -> None:
-    if os.path.exists(case):
-        shutil.rmtree(case)
-    _write(case, "system/blockMeshDict", "dictionary", block_mesh_dict(n))
-    _write(case, "system/controlDict", "dictionary", f"""application simpleFoam;
-startFrom startTime; startTime 0; stopAt endTime; endTime {max_iter}; deltaT 1;
-writeControl timeStep; writeInterval {max_iter}; purgeWrite 1; writeFormat ascii;
-writePrecision 12; timeFormat general; timePrecision 8; runTimeModifiable false;
-functions
+def _force_coeffs(u_ref: float) -> str:
+    return f"""functions
 {{
     forceCoeffs
     {{
         type forceCoeffs; libs ("libforces.so"); writeControl timeStep; writeInterval 1;
         patches (cylinder); rho rhoInf; rhoInf 1; liftDir (0 1 0); dragDir (1 0 0);
-        CofR ({XC} {YC} 0); pitchAxis (0 0 1); magUInf {U_MEAN}; lRef {2 * R}; Aref {2 * R * DZ};
+        CofR ({XC} {YC} 0); pitchAxis (0 0 1); magUInf {u_ref}; lRef {2 * R}; Aref {2 * R * DZ};
     }}
 }}
-""")
-    _write(case, "system/fvSchemes", "dictionary", """ddtSchemes { default steadyState; }
-gradSchemes { default Gauss linear; }
-divSchemes { default none; div(phi,U) bounded Gauss linearUpwind grad(U);
-             div((nuEff*dev2(T(grad(U))))) Gauss linear; }
-laplacianSchemes { default Gauss linear corrected; }
-interpolationSchemes { default linear; }
-snGradSchemes { default corrected; }
-""")
-    _write(case, "system/fvSolution", "dictionary", f"""solvers
-{{
-    p {{ solver GAMG; smoother GaussSeidel; tolerance 1e-12; relTol 0.01; }}
-    U {{ solver smoothSolver; smoother symGaussSeidel; tolerance 1e-12; relTol 0.01; }}
-}}
-SIMPLE
-{{
-    consistent yes; nNonOrthogonalCorrectors 1;
-    residualControl {{ p {tol}; U {tol}; }}
-}}
-relaxationFactors {{ equations {{ U 0.7; }} fields {{ p 1; }} }}
-""")
+"""
+
+
+def _write_common(case: str, n: int, ranks: int) -> None:
+    """Mesh, decomposition, fluid and the pressure field: the same for both cases."""
+    if os.path.exists(case):
+        shutil.rmtree(case)
+    _write(case, "system/blockMeshDict", "dictionary", block_mesh_dict(n))
     _write(case, "system/decomposeParDict", "dictionary", f"""numberOfSubdomains {ranks};
 method hierarchical;
 coeffs {{ n ({ranks} 1 1); order xyz; }}
@@ -195,6 +176,64 @@ boundaryField
 """)
 
 
+SPATIAL_SCHEMES = """gradSchemes { default Gauss linear; }
+divSchemes { default none; div(phi,U) bounded Gauss linearUpwind grad(U);
+             div((nuEff*dev2(T(grad(U))))) Gauss linear; }
+laplacianSchemes { default Gauss linear corrected; }
+interpolationSchemes { default linear; }
+snGradSchemes { default corrected; }
+"""
+
+
+def write_case(case: str, n: int, ranks: int, tol: float = 1e-8, max_iter: int = 20000) -> None:
+    """DFG 2D-1: steady simpleFoam (SIMPLEC) to residuals ``tol``."""
+    _write_common(case, n, ranks)
+    _write(case, "system/controlDict", "dictionary", f"""application simpleFoam;
+startFrom startTime; startTime 0; stopAt endTime; endTime {max_iter}; deltaT 1;
+writeControl timeStep; writeInterval {max_iter}; purgeWrite 1; writeFormat ascii;
+writePrecision 12; timeFormat general; timePrecision 8; runTimeModifiable false;
+""" + _force_coeffs(U_MEAN))
+    _write(case, "system/fvSchemes", "dictionary",
+           "ddtSchemes { default steadyState; }\n" + SPATIAL_SCHEMES)
+    _write(case, "system/fvSolution", "dictionary", f"""solvers
+{{
+    p {{ solver GAMG; smoother GaussSeidel; tolerance 1e-12; relTol 0.01; }}
+    U {{ solver smoothSolver; smoother symGaussSeidel; tolerance 1e-12; relTol 0.01; }}
+}}
+SIMPLE
+{{
+    consistent yes; nNonOrthogonalCorrectors 1;
+    residualControl {{ p {tol}; U {tol}; }}
+}}
+relaxationFactors {{ equations {{ U 0.7; }} fields {{ p 1; }} }}
+""")
+
+
+def write_transient_case(case: str, n: int, ranks: int, end_time: float, max_co: float) -> None:
+    """DFG 2D-2: pimpleFoam in PISO mode (one outer corrector, two pressure correctors, one
+    non-orthogonal corrector), second-order backward differencing, the time step adjusted to
+    the Courant number ``max_co``; an impulsive start (OpenFOAM has no built-in ramp for a
+    face-by-face inlet; the periodic state does not depend on the start)."""
+    _write_common(case, n, ranks)
+    _write(case, "system/controlDict", "dictionary", f"""application pimpleFoam;
+startFrom startTime; startTime 0; stopAt endTime; endTime {end_time}; deltaT 1e-4;
+adjustTimeStep yes; maxCo {max_co}; maxDeltaT 0.02;
+writeControl adjustableRunTime; writeInterval {end_time}; purgeWrite 1; writeFormat ascii;
+writePrecision 12; timeFormat general; timePrecision 10; runTimeModifiable false;
+""" + _force_coeffs(2.0 / 3.0 * U_MAX_2D2))
+    _write(case, "system/fvSchemes", "dictionary",
+           "ddtSchemes { default backward; }\n" + SPATIAL_SCHEMES)
+    _write(case, "system/fvSolution", "dictionary", """solvers
+{
+    p { solver GAMG; smoother GaussSeidel; tolerance 1e-8; relTol 0.01; }
+    pFinal { $p; relTol 0; }
+    U { solver smoothSolver; smoother symGaussSeidel; tolerance 1e-9; relTol 0; }
+    UFinal { $U; }
+}
+PIMPLE { momentumPredictor yes; nOuterCorrectors 1; nCorrectors 2; nNonOrthogonalCorrectors 1; }
+""")
+
+
 def _foam(case: str, cmd: str, log: str) -> float:
     """Run an OpenFOAM command in ``case`` with its environment; returns its wall time."""
     t0 = time.perf_counter()
@@ -207,9 +246,9 @@ def _foam(case: str, cmd: str, log: str) -> float:
     return wall
 
 
-def _write_velocity(case: str) -> None:
+def _write_velocity(case: str, u_max: float) -> None:
     ys = inlet_face_centres_y(case)
-    vals = "\n".join(f"({4 * U_M * y * (H - y) / H**2:.12g} 0 0)" for y in ys)
+    vals = "\n".join(f"({4 * u_max * y * (H - y) / H**2:.12g} 0 0)" for y in ys)
     _write(case, "0/U", "volVectorField", f"""dimensions [0 1 -1 0 0 0 0];
 internalField uniform (0 0 0);
 boundaryField
@@ -227,30 +266,55 @@ boundaryField
 """)
 
 
-def _coefficients(case: str) -> tuple[float, float, int]:
-    """(cD, cL, iterations) from the last line of the forceCoeffs output."""
+def _coefficient_history(case: str) -> dict[str, list[float]]:
+    """The forceCoeffs output as columns (Time, Cd, Cl, ...), one row per time step."""
     root = os.path.join(case, "postProcessing", "forceCoeffs", "0")
     name = next(f for f in ("coefficient.dat", "forceCoeffs.dat") if os.path.exists(os.path.join(root, f)))
-    lines = [ln for ln in open(os.path.join(root, name)) if ln.strip() and not ln.startswith("#")]
     with open(os.path.join(root, name)) as f:
-        header = [ln for ln in f if ln.startswith("#")][-1].lstrip("#").split()
-    last = lines[-1].split()
-    col = {h: i for i, h in enumerate(header)}
-    return float(last[col["Cd"]]), float(last[col["Cl"]]), int(float(last[0]))
+        lines = f.readlines()
+    header = [ln for ln in lines if ln.startswith("#")][-1].lstrip("#").split()
+    rows = [ln.split() for ln in lines if ln.strip() and not ln.startswith("#")]
+    return {h: [float(r[k]) for r in rows] for k, h in enumerate(header)}
+
+
+def _coefficients(case: str) -> tuple[float, float, int]:
+    """(cD, cL, iterations) from the last line of the forceCoeffs output."""
+    c = _coefficient_history(case)
+    return c["Cd"][-1], c["Cl"][-1], int(c["Time"][-1])
+
+
+def _prepare(case: str, ranks: int, u_max: float) -> None:
+    """Mesh, the inlet parabola face by face on that mesh, and the decomposition."""
+    _foam(case, "blockMesh", "log.blockMesh")
+    _foam(case, "checkMesh", "log.checkMesh")
+    _write_velocity(case, u_max)
+    if ranks > 1:
+        _foam(case, "decomposePar -force", "log.decomposePar")
+
+
+def _solve(case: str, app: str, ranks: int) -> float:
+    if ranks > 1:
+        mpi = "mpirun --allow-run-as-root --oversubscribe" if os.geteuid() == 0 else "mpirun"
+        return _foam(case, f"{mpi} -np {ranks} {app} -parallel", f"log.{app}")
+    return _foam(case, app, f"log.{app}")
 
 
 def run(case: str, n: int, ranks: int = 2, tol: float = 1e-8) -> dict:
     """Mesh, solve and read the coefficients of one level; ``wall_s`` is simpleFoam's alone."""
     write_case(case, n, ranks, tol)
-    _foam(case, "blockMesh", "log.blockMesh")
-    _foam(case, "checkMesh", "log.checkMesh")
-    _write_velocity(case)
-    if ranks > 1:
-        _foam(case, "decomposePar -force", "log.decomposePar")
-        mpi = "mpirun --allow-run-as-root --oversubscribe" if os.geteuid() == 0 else "mpirun"
-        wall = _foam(case, f"{mpi} -np {ranks} simpleFoam -parallel", "log.simpleFoam")
-    else:
-        wall = _foam(case, "simpleFoam", "log.simpleFoam")
+    _prepare(case, ranks, U_M)
+    wall = _solve(case, "simpleFoam", ranks)
     cD, cL, its = _coefficients(case)
-    cells = 4 * n * n + 4 * n * n
-    return dict(cells=cells, wall_s=wall, cD=cD, cL=cL, iterations=its)
+    return dict(cells=8 * n * n, wall_s=wall, cD=cD, cL=cL, iterations=its)
+
+
+def run_transient(case: str, n: int, ranks: int = 2, end_time: float = 8.0,
+                  max_co: float = 0.5) -> dict:
+    """DFG 2D-2 on level ``n``: pimpleFoam from rest to ``end_time``; the lift and drag
+    histories (``t``, ``cD``, ``cL``) and pimpleFoam's wall time."""
+    write_transient_case(case, n, ranks, end_time, max_co)
+    _prepare(case, ranks, U_MAX_2D2)
+    wall = _solve(case, "pimpleFoam", ranks)
+    c = _coefficient_history(case)
+    return dict(cells=8 * n * n, wall_s=wall, t=c["Time"], cD=c["Cd"], cL=c["Cl"],
+                steps=len(c["Time"]))

@@ -1,4 +1,4 @@
-"""Post-processing of run signals: fluid forces (peaks, Strouhal), particle files, and the
+"""Post-processing of run signals: fluid forces (Strouhal number), particle files, and the
 particle-wall contacts of the FPP study (contact maps, uniformity, collision pressure, R* = v·p,
 radial texture)."""
 
@@ -7,38 +7,54 @@ from __future__ import annotations
 import numpy as np
 
 
-def peaks(t, y):
-    """Times and values of the local maxima of a sampled signal, refined by fitting a parabola
-    through each discrete maximum and its two neighbours."""
+def up_crossings(t, y, hysteresis: float = 0.25):
+    """Times at which a signal rises through its mean, linearly interpolated; a crossing counts
+    only after the signal has fallen below the mean by ``hysteresis`` x its half-range, so the
+    step-to-step wiggles of a segregated solver's forces cannot add crossings (or maxima)."""
     t = np.asarray(t, float)
     y = np.asarray(y, float)
-    i = np.where((y[1:-1] > y[:-2]) & (y[1:-1] >= y[2:]))[0] + 1
-    tp, yp = [], []
-    for k in i:
-        t0, t1, t2 = t[k - 1 : k + 2]
-        y0, y1, y2 = y[k - 1 : k + 2]
-        A = np.array([[t0**2, t0, 1], [t1**2, t1, 1], [t2**2, t2, 1]])
-        a, b, c = np.linalg.solve(A, [y0, y1, y2])
-        if a < 0:
-            tm = -b / (2 * a)
-            tp.append(tm)
-            yp.append(c - b**2 / (4 * a))
-        else:
-            tp.append(t1)
-            yp.append(y1)
-    return np.array(tp), np.array(yp)
+    if len(y) < 3:
+        return np.array([])
+    m = y.mean()
+    low = m - hysteresis * 0.5 * (y.max() - y.min())
+    armed, out = False, []
+    for k in range(1, len(y)):
+        armed = armed or y[k - 1] < low
+        if armed and y[k - 1] < m <= y[k]:
+            out.append(t[k - 1] + (m - y[k - 1]) * (t[k] - t[k - 1]) / (y[k] - y[k - 1]))
+            armed = False
+    return np.array(out)
 
 
 def strouhal(t, lift, length: float, velocity: float, t_from: float = 0.0, min_periods: int = 3):
     """Strouhal number St = f L / U of the lift signal after ``t_from``, from the mean period
-    between its maxima.  Returns None when fewer than ``min_periods`` full periods were seen."""
+    between its last ``min_periods + 1`` rises through the mean.  Returns None when fewer than
+    ``min_periods`` full periods were seen."""
     t = np.asarray(t, float)
     sel = t >= t_from
-    tp, _ = peaks(t[sel], np.asarray(lift, float)[sel])
-    if len(tp) < min_periods + 1:
+    tc = up_crossings(t[sel], np.asarray(lift, float)[sel])
+    if len(tc) < min_periods + 1:
         return None
-    period = np.mean(np.diff(tp[-(min_periods + 1):]))
+    period = np.mean(np.diff(tc[-(min_periods + 1):]))
     return length / (velocity * period)
+
+
+def shedding(t, drag, lift, length: float, velocity: float, t_from: float = 0.0) -> dict:
+    """St, the drag and lift maxima over the last full lift period after ``t_from`` (the most
+    developed one), and ``cL_max_drift``: how far that lift maximum still differs from the one
+    two periods earlier (a run whose shedding has not saturated shows it there; NaN when fewer
+    than four periods were seen)."""
+    t, drag, lift = (np.asarray(a, float) for a in (t, drag, lift))
+    St = strouhal(t, lift, length, velocity, t_from=t_from)
+    tc = up_crossings(t[t >= t_from], lift[t >= t_from])
+
+    def period(k):  # samples of the k-th last full lift period
+        return (t >= tc[-k - 1]) & (t < tc[-k])
+
+    last = period(1) if len(tc) >= 2 else t >= t_from
+    drift = abs(lift[last].max() / lift[period(3)].max() - 1) if len(tc) >= 4 else float("nan")
+    return dict(St=St if St is not None else float("nan"), cD_max=float(drag[last].max()),
+                cL_max=float(lift[last].max()), cL_max_drift=drift)
 
 
 def read_particles_vtk(path: str) -> dict:

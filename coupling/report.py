@@ -34,6 +34,7 @@ from meshes import device
 
 from . import postprocess as pp
 from .errors import CouplingError
+from .text import fmt
 
 RINGS, SECTORS = 5, 12
 
@@ -227,10 +228,6 @@ def plot(run: Run, res: dict, outdir: str, overlay: Run | None = None) -> list[s
     return files
 
 
-def _fmt(v) -> str:
-    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
-
-
 def markdown(res: dict, files: list[str]) -> str:
     lines = [f"# FPP device run: {res['label']}", "",
              f"Run `{res['run']}`; statistics over t = {res['window_s'][0]:.4g} ... "
@@ -257,15 +254,15 @@ def markdown(res: dict, files: list[str]) -> str:
     rows += [("radial texture: mean abs cos(track, radial) of contact-to-contact steps "
               "(1 radial, 0.64 random)", res.get("radial_alignment")),
              ("  steps > 1 mm it is taken over", res.get("radial_alignment_steps"))]
-    lines += [f"| {k} | {_fmt(v)} |" for k, v in rows]
+    lines += [f"| {k} | {fmt(v)} |" for k, v in rows]
     lines += ["", "Collision speed, pressure and R* = v p by radius (rings of 2 mm width):", "",
               "| r (mm) | contacts | speed (m/s) | v_n (m/s) | pressure (Pa) | R* |",
               "|---|---|---|---|---|---|"]
     rg = res["rings"]
     for i, r in enumerate(res["sample_radius_m"]):
-        lines.append(f"| {r * 1e3:.1f} | {int(rg['count'][i])} | {_fmt(rg['speed'][i])} | "
-                     f"{_fmt(rg['vn'][i])} | {_fmt(rg['pressure'][i])} | "
-                     f"{_fmt(rg['removal'][i])} |")
+        lines.append(f"| {r * 1e3:.1f} | {int(rg['count'][i])} | {fmt(rg['speed'][i])} | "
+                     f"{fmt(rg['vn'][i])} | {fmt(rg['pressure'][i])} | "
+                     f"{fmt(rg['removal'][i])} |")
     lines += [""] + [f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in files]
     return "\n".join(lines) + "\n"
 

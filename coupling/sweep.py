@@ -28,6 +28,7 @@ import numpy as np
 
 from .errors import CouplingError
 from .scene import SceneError
+from .text import fmt
 
 
 @dataclass(frozen=True)
@@ -235,10 +236,6 @@ def _outflow_measured(results) -> bool:
     return all(r.get("particles_out_total", 0) >= MIN_OUT for r in results)
 
 
-def _fmt_or_na(v: float) -> str:
-    return f"{v:.2f}" if math.isfinite(v) else "n/a"
-
-
 def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
     """(the seed's conclusion, vansdem's number, verdict) for what these cases can test."""
     rows = []
@@ -264,7 +261,7 @@ def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
             t = _trend(mu, far)
             what = (f"fewer than {MIN_OUT} particles out within the window in some case; the fraction of "
                     "the particles beyond r = 80 mm at the end instead ("
-                    + ", ".join(_fmt_or_na(v) for v in far) + f"): rank correlation with mu {t:.2f}")
+                    + ", ".join(fmt(v, ".2f") for v in far) + f"): rank correlation with mu {t:.2f}")
         rows.append(("higher viscosity carries more particles out of the passage", what,
                      _verdict(t, True)))
         uo = np.asarray([r.get("outlet_mean_velocity_m_s", np.nan) for r in res], float)
@@ -275,7 +272,7 @@ def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
                          f"the mean outlet velocity is {np.mean(uo):.4g} m/s in every case (the "
                          "inflow over the outlet area, fixed by continuity), so the seed's must "
                          "be a local one; the speed at the passage probe (r = 70 mm, mid-gap): "
-                         + ", ".join(_fmt_or_na(v) for v in u0)
+                         + ", ".join(fmt(v, ".2f") for v in u0)
                          + f" m/s, rank correlation with mu {t:.2f}", _verdict(t, False)))
         else:
             t = _trend(mu, uo)
@@ -313,13 +310,13 @@ def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
     ok_t = [v for v in t_open if math.isfinite(v)]
     rows.append(("collision velocity rises linearly with r over the non-constrained space "
                  "(r < 40 mm)", "rank correlation of ring speed with r, per case: "
-                 + ", ".join(_fmt_or_na(v) for v in t_open),
+                 + ", ".join(fmt(v, ".2f") for v in t_open),
                  "not measured (too few contacts)" if not ok_t else
                  _verdict(float(np.median(ok_t)), True) + " (median)"))
     ok_j = [v for v in jump if math.isfinite(v)]
     rows.append(("collision velocity increases rapidly as the particles enter the passage",
                  "mean ring speed at r = 40-60 mm / at 20-40 mm, per case: "
-                 + ", ".join(_fmt_or_na(v) for v in jump),
+                 + ", ".join(fmt(v, ".2f") for v in jump),
                  "not measured (too few contacts)" if not ok_j else
                  ("reproduced" if min(ok_j) > 1.0 else
                   f"not reproduced (ratio <= 1 in {sum(v <= 1.0 for v in ok_j)} of {len(ok_j)} cases)")))
@@ -328,7 +325,7 @@ def conclusions(cases, results: dict, base: dict) -> list[tuple[str, str, str]]:
     ok = [v for v in ra if math.isfinite(v)]
     rows.append(("radial texture in the particle trajectories",
                  "mean abs cos(track, radial) of the tracks over the workpiece (1 radial, 0.64 at "
-                 f"random): {', '.join(_fmt_or_na(v) for v in ra)} ({steps} steps)",
+                 f"random): {', '.join(fmt(v, '.2f') for v in ra)} ({steps} steps)",
                  "not measured (no tracks)" if not ok else
                  ("reproduced" if min(ok) >= RADIAL else
                   f"not reproduced (below {RADIAL} in {sum(v < RADIAL for v in ok)} of {len(ok)} cases)")))
@@ -389,7 +386,6 @@ def write_sweep_report(name: str, out: str, cases, results: dict, base: dict) ->
              "inlets-outlet imbalance (%) | report |", "|---|---|---|---|---|---|---|---|---|---|"]
     for c in cases:
         r = results[c.name]
-        fmt = lambda v: "n/a" if v is None or not math.isfinite(v) else f"{v:.4g}"  # noqa: E731
         lines.append(f"| {c.name} | {r['workpiece_contacts']} | {fmt(r['uniformity_cov'])} | "
                      f"{fmt(r.get('uniformity_cov_overlaid', float('nan')))} | "
                      f"{fmt(r.get('particles_out_per_s', float('nan')))} | "

@@ -53,6 +53,20 @@ def test_dfg_2d1_parallel_reproduces_serial(comm):
     assert abs(dpn - dp1) < 1e-8 * abs(dp1)
 
 
+def test_strouhal_ignores_the_step_to_step_wiggles_of_a_segregated_solver():
+    """A lift of period 1/3 with a ±1 % sawtooth on every sample (what pimpleFoam's PISO
+    forces carry at their extremes, where a local-maximum finder saw 2-3 maxima per period and
+    gave St 0.81 instead of 0.27): St = 0.3 to the sampling's resolution, and a period is
+    counted only once the signal has swung below its mean."""
+    from coupling.postprocess import strouhal, up_crossings
+
+    t = np.arange(0.0, 4.0, 1e-3)
+    cl = np.sin(2 * np.pi * 3.0 * t) + 0.01 * (-1.0) ** np.arange(t.size)
+    assert abs(strouhal(t, cl, 0.1, 1.0, t_from=1.0) - 0.3) < 1e-4
+    assert len(up_crossings(t, cl)) == 11  # at k/3, k = 1..11: at t = 0 it had not been low
+    assert strouhal(t[:200], cl[:200], 0.1, 1.0) is None  # under 3 periods: no number
+
+
 @pytest.mark.slow
 def test_dfg_2d2_sheds_vortices_at_the_reference_strouhal_number(comm):
     """Re = 100, P2-P1 level 0, BDF2 dt = 0.01 to t = 6 with modified Newton: periodic shedding

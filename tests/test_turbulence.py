@@ -129,6 +129,22 @@ def test_inlet_values_and_bad_inputs():
         constants("spalart-allmaras")
 
 
+def test_one_compiled_form_serves_every_viscosity(comm):
+    """The viscosity enters the forms (stabilisation, wall-function traction) as a constant,
+    not as a literal: two solvers that differ only in μ have the same form signature, so a
+    viscosity sweep (the study's Table 3) compiles its forms once."""
+    tm = box(comm, [0.0, 0.1], [2.0, 1.0], [4, 2])
+    specs = {"xmin": ff.VelocityInlet(velocity=1.0, direction=(1.0, 0.0), turbulence_length=0.1),
+             "xmax": ff.Outlet(), "ymin": ff.WallFunction(distance=0.1), "ymax": ff.Slip()}
+    signatures = []
+    for mu in (0.005, 0.15):
+        params = ff.FluidParams(density=900.0, viscosity=mu, element="P1-P1", dt=1e-3,
+                                turbulence="k-epsilon")
+        s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, specs)
+        signatures.append(s._F_ufl.signature())
+    assert signatures[0] == signatures[1]
+
+
 def test_realizable_c_mu_is_0_09_like_in_equilibrium_shear():
     """For simple shear at the equilibrium S k/ε ≈ 3.3 (log layer) C_μ is close to 0.09, and
     at rest it tends to 1/A0 = 0.25 (Shih et al. 1995)."""
