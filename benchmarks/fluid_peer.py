@@ -45,6 +45,7 @@ sys.path.insert(0, HERE)
 import numpy as np  # noqa: E402
 
 from _common import pyplot, write_csv  # noqa: E402
+from coupling.text import fmt  # noqa: E402
 
 CD_REF, CL_REF = 5.57953523384, 0.010618948146
 RESULTS = os.path.join(HERE, "results")
@@ -242,7 +243,8 @@ def plot(case: str, rows: list[dict], path: str) -> None:
         floor = c["floor"](key[4:])
         if floor > 0:
             ax.axhspan(1e-12, floor, color="0.85", zorder=0, label="inside the benchmark's range")
-            ax.set_ylim(bottom=0.3 * floor)
+            lowest = min((r[key] for r in rows if r[key] > 0), default=floor)
+            ax.set_ylim(bottom=0.5 * min(floor, lowest))
         ax.set_xlabel(c["xlabel"])
         ax.set_ylabel(f"relative error of ${name}$")
         ax.grid(True, which="both", alpha=0.3)
@@ -253,10 +255,6 @@ def plot(case: str, rows: list[dict], path: str) -> None:
     plt.close(fig)
 
 
-def _fmt(v, spec: str) -> str:
-    return "n/a" if isinstance(v, float) and v != v else format(v, spec)
-
-
 def markdown(case: str, rows: list[dict], rat: list[dict], path: str) -> None:
     c = CASES[case]
     heads = ["code", "scheme", "level", "cells", "dofs"] + [h for h, _, _ in c["table"]]
@@ -265,7 +263,7 @@ def markdown(case: str, rows: list[dict], rat: list[dict], path: str) -> None:
     for r in rows:
         cells = [r["code"], r["scheme"], r["level"], r["cells"], r["dofs"]]
         lines.append("| " + " | ".join(str(x) for x in cells) + " | "
-                     + " | ".join(_fmt(r[k], f) for _, k, f in c["table"]) + " |")
+                     + " | ".join(fmt(r[k], f) for _, k, f in c["table"]) + " |")
     unit = "s per unit time" if case == "2d2" else "s"
     lines += ["", "Wall-time ratio OpenFOAM / vansdem at OpenFOAM's error (>=: vansdem's "
               "coarsest level is already more accurate, so the ratio is at least that; n/a: no "
@@ -275,9 +273,9 @@ def markdown(case: str, rows: list[dict], rat: list[dict], path: str) -> None:
               f"vansdem ({unit}) | ratio |", "|---|---|---|---|---|---|---|"]
     for q in rat:
         ra = ("inside" if q["inside"] else
-              (">= " if q["bound"] else "") + _fmt(q["ratio"], ".3g"))
+              (">= " if q["bound"] else "") + fmt(q["ratio"], ".3g"))
         lines.append(f"| {q['scheme']} | {q['openfoam_level']} | {q['quantity']} | "
-                     f"{q['error']:.2e} | {q['openfoam_s']:.3g} | {_fmt(q['vansdem_s'], '.3g')} | "
+                     f"{q['error']:.2e} | {q['openfoam_s']:.3g} | {fmt(q['vansdem_s'], '.3g')} | "
                      f"{ra} |")
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")

@@ -200,7 +200,7 @@ class BoundaryConditions:
 
     def __init__(self, W, V, V_to_W, facet_tags, tag_names: dict[str, int],
                  specs: dict[str, BoundarySpec], model: str, rho, mu, alpha, u, p, v,
-                 nu_molecular: float | None = None):
+                 nu_molecular=None):
         msh = W.mesh
         self.msh = msh
         fdim = msh.topology.dim - 1

@@ -188,7 +188,7 @@ class FluidSolver:
         self.source = source
 
         h = ufl.CellDiameter(msh) / ku
-        nu = mu / rho if eddy_viscosity is None else mu_eff / self.rho_c
+        nu = mu_eff / self.rho_c  # constants, not literals: one compiled form for any viscosity
         self._recovery = None
         grad_u = None
         if stab.viscous_recovery:
@@ -222,7 +222,7 @@ class FluidSolver:
 
         self.bc = BoundaryConditions(W, self.V, self.V_to_W, facet_tags, facet_names, boundaries,
                                      model, self.rho_c, mu_eff, a, u, p, v,
-                                     nu_molecular=params.viscosity / params.density)
+                                     nu_molecular=self.mu_c / self.rho_c)
         F = residual(u)
         if self.bc.natural is not None:
             F += self.bc.natural
