@@ -71,8 +71,8 @@ def run_2d2(comm, element, level, order, end_time, dt=0.01):
         cl.append(F[1])
     wall = time.perf_counter() - t0
     return dict(element=element, level=level, cells=tm.num_cells(), dofs=s.num_dofs,
-                ranks=comm.size, dt=dt, end_time=end_time, wall_s=wall, wall_per_time_unit=wall / end_time,
-                newton=s.stats.newton_iterations,
+                ranks=comm.size, dt=dt, end_time=end_time, wall_s=wall,
+                wall_per_time_unit=wall / end_time, newton=s.stats.newton_iterations,
                 **shedding(t, cd, cl, 0.1, 1.0, t_from=end_time / 2))
 
 

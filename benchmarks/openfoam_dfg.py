@@ -1,4 +1,5 @@
-"""The DFG 2D-1 case (Schäfer & Turek 1996) for OpenFOAM: a one-cell-thick hex O-grid, SIMPLEC.
+"""The DFG cylinder cases (Schäfer & Turek 1996) for OpenFOAM on a one-cell-thick hex O-grid:
+2D-1 with steady SIMPLEC (``run``), 2D-2 with transient PISO (``run_transient``).
 
 Mesh (blockMesh): a square of side 0.41 around the cylinder (D = 0.1 at (0.2, 0.2)) split into
 four O-grid blocks from the cylinder's quarter arcs to the square's sides, graded towards the
@@ -11,6 +12,9 @@ degrees), second-order schemes (linear gradients, linearUpwind convection, linea
 Laplacians), residuals to ``tol``; ``forceCoeffs`` with
 U_mean = 0.2, D = 0.1.  Run on ``ranks`` ranks with hierarchical decomposition (Debian's
 scotch/metis are stubs).  Only ``simpleFoam``'s wall time is reported (no meshing).
+
+2D-2: U_m = 1.5 (U_mean = 1, Re = 100), ``pimpleFoam`` from rest (see ``write_transient_case``),
+the coefficients' history from ``forceCoeffs`` with U_mean = 1; only its wall time is reported.
 
 Used by ``benchmarks/fluid_peer.py``; the functions install nothing.
 """

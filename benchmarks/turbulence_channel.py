@@ -40,9 +40,16 @@ def dean(re_b: float) -> float:
 
 
 def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float = 30.0,
-            steps: int = 150, dt: float = 0.5) -> dict:
+            steps: int = 150, dt: float = 0.5, delta_plus: float | None = None) -> dict:
+    """One developed-channel run.  The computational wall sits at δ from the real one: one cell
+    height by default (δ shrinks with the mesh), or, with ``delta_plus``, at the δ whose δ+
+    is that number for Dean's friction velocity (δ = δ+ 2h / (Re_b (Cf/2)^½), whatever the
+    mesh: the formulation's own parameter, so refining then converges the discrete solution)."""
     h, U = 1.0, 1.0
-    delta = h / (ny + 1)
+    if delta_plus is None:
+        delta = h / (ny + 1)
+    else:
+        delta = delta_plus * 2 * h / (re_b * (dean(re_b) / 2) ** 0.5)
     ub = U * (h - delta) / h
     nu = ub * 2 * h / re_b
     tm = box(comm, [0.0, delta], [length, h], [nx, ny])
@@ -74,7 +81,7 @@ def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float
     tau_w = comm.allreduce(float(tau.sum()), op=dx.MPI.SUM) / n
     y_plus = comm.allreduce(float(ys.sum()), op=dx.MPI.SUM) / n
     cf = tau_w / (0.5 * ub**2)
-    return dict(model=model, Re_b=re_b, ny=ny, cells=tm.num_cells(), y_plus=y_plus, Cf=cf,
+    return dict(model=model, Re_b=re_b, ny=ny, delta=delta, cells=tm.num_cells(), y_plus=y_plus, Cf=cf,
                 Cf_dean=dean(re_b), error=cf / dean(re_b) - 1, wall_s=wall,
                 floored=ke.floored)
 
@@ -82,6 +89,9 @@ def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--delta-plus", type=float, default=None,
+                    help="hold the wall distance at this δ+ while refining (default: δ = one "
+                         "cell height, so δ+ falls with the mesh)")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     comm = dx.MPI.COMM_WORLD
@@ -91,7 +101,7 @@ def main(argv=None):
     for model in models:
         for re_b, nys in cases.items():
             for ny in (nys[:1] if args.quick else nys):
-                r = channel(comm, re_b, model, ny)
+                r = channel(comm, re_b, model, ny, delta_plus=args.delta_plus)
                 rows.append(r)
                 if comm.rank == 0:
                     print(f"{model:22s} Re_b {re_b:8.0f} ny {ny:3d} y+ {r['y_plus']:6.1f} "
@@ -100,7 +110,7 @@ def main(argv=None):
     if comm.rank:
         return
     os.makedirs(args.out, exist_ok=True)
-    sfx = "_quick" if args.quick else ""
+    sfx = ("_quick" if args.quick else "") + (f"_dplus{args.delta_plus:g}" if args.delta_plus else "")
     write_csv(os.path.join(args.out, f"turbulence_channel{sfx}.csv"), rows)
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
