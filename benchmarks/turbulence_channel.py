@@ -96,6 +96,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     comm = dx.MPI.COMM_WORLD
     cases = {1e4: (6, 12, 24), 3e4: (6, 12, 24), 1e5: (12, 24, 48)}
+    if args.delta_plus:  # δ fixed: refine until the wall cell is no larger than δ
+        cases = {1e4: (6, 12, 24), 3e4: (6, 12, 24, 48), 1e5: (6, 12, 24, 48, 96)}
     models = ("k-epsilon",) if args.quick else ("k-epsilon", "realizable-k-epsilon")
     rows = []
     for model in models:
