@@ -32,11 +32,15 @@ def strouhal(t, lift, length: float, velocity: float, t_from: float = 0.0, min_p
     ``min_periods`` full periods were seen."""
     t = np.asarray(t, float)
     sel = t >= t_from
-    tc = up_crossings(t[sel], np.asarray(lift, float)[sel])
+    return _strouhal(up_crossings(t[sel], np.asarray(lift, float)[sel]), length, velocity,
+                     min_periods)
+
+
+def _strouhal(tc, length: float, velocity: float, min_periods: int = 3):
+    """St from the rises through the mean ``tc`` (None when under ``min_periods`` periods)."""
     if len(tc) < min_periods + 1:
         return None
-    period = np.mean(np.diff(tc[-(min_periods + 1):]))
-    return length / (velocity * period)
+    return length / (velocity * np.mean(np.diff(tc[-(min_periods + 1):])))
 
 
 def shedding(t, drag, lift, length: float, velocity: float, t_from: float = 0.0) -> dict:
@@ -45,8 +49,8 @@ def shedding(t, drag, lift, length: float, velocity: float, t_from: float = 0.0)
     two periods earlier (a run whose shedding has not saturated shows it there; NaN when fewer
     than four periods were seen)."""
     t, drag, lift = (np.asarray(a, float) for a in (t, drag, lift))
-    St = strouhal(t, lift, length, velocity, t_from=t_from)
     tc = up_crossings(t[t >= t_from], lift[t >= t_from])
+    St = _strouhal(tc, length, velocity)
 
     def period(k):  # samples of the k-th last full lift period
         return (t >= tc[-k - 1]) & (t < tc[-k])
