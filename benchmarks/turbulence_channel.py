@@ -81,8 +81,8 @@ def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float
     tau_w = comm.allreduce(float(tau.sum()), op=dx.MPI.SUM) / n
     y_plus = comm.allreduce(float(ys.sum()), op=dx.MPI.SUM) / n
     cf = tau_w / (0.5 * ub**2)
-    return dict(model=model, Re_b=re_b, ny=ny, delta=delta, cells=tm.num_cells(), y_plus=y_plus, Cf=cf,
-                Cf_dean=dean(re_b), error=cf / dean(re_b) - 1, wall_s=wall,
+    return dict(model=model, Re_b=re_b, ny=ny, delta=delta, cells=tm.num_cells(), y_plus=y_plus,
+                Cf=cf, Cf_dean=dean(re_b), error=cf / dean(re_b) - 1, wall_s=wall,
                 floored=ke.floored)
 
 

@@ -31,15 +31,19 @@ def _mesh_path(sc: Scene, comm) -> str:
     return comm.bcast(path, root=0)
 
 
+def _unit_normals(V, F):
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    nrm = np.cross(b - a, c - a)
+    return nrm / np.linalg.norm(nrm, axis=1)[:, None]
+
+
 def _plane_or_cylinder(key, V, F, centre_of_domain):
     """A boundary made of triangles V[F] as a plane (point, inward normal) or a
     cylinder (point on the axis, axis, radius), e.g. the rim of a radial passage.  The normals of
     a cylinder's faces are nearly perpendicular to its axis (exactly, but for the chords of the
     triangulation), so the axis is the direction in which they have the least component; the
     centre is the least-squares circle of the vertices, which must lie on it to 1e-6."""
-    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    nrm = np.cross(b - a, c - a)
-    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    nrm = _unit_normals(V, F)
     n0 = nrm[0]
     X = V[np.unique(F)]
     if np.allclose(np.abs(nrm @ n0), 1.0, atol=1e-6):
@@ -82,11 +86,10 @@ def _outlet(key, V, F, centre_of_domain):
     if len(region) == 2:
         return region
     c, ax, _ = region
-    a, b, d = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    nrm = np.cross(b - a, d - a)
+    nrm = _unit_normals(V, F)
     nrm -= np.outer(nrm @ ax, ax)  # the facets' normals, perpendicular to the axis
     nrm /= np.linalg.norm(nrm, axis=1)[:, None]
-    return c, ax, float(np.min(np.abs(np.einsum("ij,ij->i", a - c, nrm))))
+    return c, ax, float(np.min(np.abs(np.einsum("ij,ij->i", V[F[:, 0]] - c, nrm))))
 
 
 def _insertion_disk(spec, tri: dict, centre) -> Disk:
