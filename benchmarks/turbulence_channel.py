@@ -2,16 +2,20 @@
 (Cf = 0.073 Re_b^-0.25, Re_b on the full height 2h and the bulk velocity), against wall time.
 
 Half a channel (symmetry plane at y = h = 1): inlet with U = 1 and 5 % intensity at x = 0,
-outlet at x = 30 h, where the flow is developed (60 h gives the same Cf to 0.5 %).  The mesh
-starts at the log-law distance δ (one cell height) from the real wall y = 0, as the weak
-wall-function formulation assumes (Kuzmin, Mierka & Turek 2007); Re_b and Cf use the bulk
-velocity of the computed section.  Cf is read off the wall-function traction between x = 24
-and 27 h.  Runs to a pseudo-steady state: 150 BDF1 steps of 0.5 h/U (2.5 flow-throughs).
+outlet at x = 30 h (60 h: Cf 0.8 % lower at Re_b 3e4).  The mesh starts at the log-law distance
+δ from the real wall y = 0, as the weak wall-function formulation assumes (Kuzmin, Mierka &
+Turek 2007); δ is held at δ+ = 50 for Dean's friction velocity while the mesh is refined
+(``--delta-plus 0``: δ = one cell height, so δ+ falls with the mesh, the older convention).
+Re_b and Cf use the bulk velocity of the computed section.  Cf is read off the wall-function
+traction between x = 24 and 27 h; the u+ profile at x = 25.5 h is compared with the log law
+u+ = ln(E y+)/κ over 30 <= y+ <= 0.3 Re_τ.  Runs to a pseudo-steady state: 150 BDF1 steps of
+0.5 h/U (2.5 flow-throughs; 300 steps give the same Cf to 1e-4).
 
-    python3 benchmarks/turbulence_channel.py            # Re_b 1e4, 3e4, 1e5; 3 meshes; both models
-    python3 benchmarks/turbulence_channel.py --quick    # one mesh per Re, standard k-ε
+    python3 benchmarks/turbulence_channel.py            # Re_b 1e4, 3e4, 1e5; 3-5 meshes; both models
+    python3 benchmarks/turbulence_channel.py --quick    # the two coarsest meshes, standard k-ε
 
-Writes benchmarks/results/turbulence_channel.csv and .png.
+Writes benchmarks/results/turbulence_channel[_quick][_dplusN].csv and .png, and the finest
+meshes' u+ profiles as ..._uplus.csv and .png.
 """
 
 from __future__ import annotations
@@ -40,13 +44,13 @@ def dean(re_b: float) -> float:
 
 
 def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float = 30.0,
-            steps: int = 150, dt: float = 0.5, delta_plus: float | None = None) -> dict:
+            steps: int = 150, dt: float = 0.5, delta_plus: float | None = 50.0) -> dict:
     """One developed-channel run.  The computational wall sits at δ from the real one: one cell
     height by default (δ shrinks with the mesh), or, with ``delta_plus``, at the δ whose δ+
     is that number for Dean's friction velocity (δ = δ+ 2h / (Re_b (Cf/2)^½), whatever the
     mesh: the formulation's own parameter, so refining then converges the discrete solution)."""
     h, U = 1.0, 1.0
-    if delta_plus is None:
+    if not delta_plus:
         delta = h / (ny + 1)
     else:
         delta = delta_plus * 2 * h / (re_b * (dean(re_b) / 2) ** 0.5)
@@ -81,39 +85,56 @@ def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float
     tau_w = comm.allreduce(float(tau.sum()), op=dx.MPI.SUM) / n
     y_plus = comm.allreduce(float(ys.sum()), op=dx.MPI.SUM) / n
     cf = tau_w / (0.5 * ub**2)
+    # u+ against y+ on the node column nearest x = 0.85 L, in units of the friction velocity of
+    # the wall shear (√(τ_w/ρ): the k-based u_τ of the wall function is not the same)
+    u_tau = tau_w**0.5
+    x_col = 0.85 * length
+    col = np.flatnonzero(np.abs(X[:n_own, 0] - x_col) < 0.5 * length / nx)
+    ys_, us_ = (np.concatenate(a) for a in zip(*comm.allgather(
+        (X[col, 1] * u_tau / nu, speed.x.array[col] / u_tau))))
+    order = np.argsort(ys_)
+    y_p, u_p = ys_[order], us_[order]
+    re_tau = u_tau * h / nu
+    log_region = (y_p >= 30) & (y_p <= 0.3 * re_tau)
+    u_log = np.log(wf.E * y_p) / wf.kappa
+    dev = float(np.max(np.abs(u_p[log_region] / u_log[log_region] - 1))) if log_region.any() else np.nan
     return dict(model=model, Re_b=re_b, ny=ny, delta=delta, cells=tm.num_cells(), y_plus=y_plus,
-                Cf=cf, Cf_dean=dean(re_b), error=cf / dean(re_b) - 1, wall_s=wall,
-                floored=ke.floored)
+                Cf=cf, Cf_dean=dean(re_b), error=cf / dean(re_b) - 1, Re_tau=re_tau,
+                log_law_dev=dev, log_points=int(log_region.sum()), wall_s=wall,
+                floored=ke.floored, profile=(y_p, u_p))
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--delta-plus", type=float, default=None,
-                    help="hold the wall distance at this δ+ while refining (default: δ = one "
-                         "cell height, so δ+ falls with the mesh)")
+    ap.add_argument("--delta-plus", type=float, default=50.0,
+                    help="hold the wall distance at this δ+ while refining (default 50; 0: δ = "
+                         "one cell height, so δ+ falls with the mesh)")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     comm = dx.MPI.COMM_WORLD
-    cases = {1e4: (6, 12, 24), 3e4: (6, 12, 24), 1e5: (12, 24, 48)}
-    if args.delta_plus:  # δ fixed: refine until the wall cell is no larger than δ
-        cases = {1e4: (6, 12, 24), 3e4: (6, 12, 24, 48), 1e5: (6, 12, 24, 48, 96)}
+    # δ fixed: refine until the wall cell is no larger than δ (δ/h = 0.17, 0.063, 0.022)
+    cases = {1e4: (6, 12, 24), 3e4: (6, 12, 24, 48), 1e5: (6, 12, 24, 48, 96)}
+    if not args.delta_plus:
+        cases = {1e4: (6, 12, 24), 3e4: (6, 12, 24), 1e5: (12, 24, 48)}
     models = ("k-epsilon",) if args.quick else ("k-epsilon", "realizable-k-epsilon")
     rows = []
     for model in models:
         for re_b, nys in cases.items():
-            for ny in (nys[:1] if args.quick else nys):
+            for ny in (nys[:2] if args.quick else nys):
                 r = channel(comm, re_b, model, ny, delta_plus=args.delta_plus)
                 rows.append(r)
                 if comm.rank == 0:
                     print(f"{model:22s} Re_b {re_b:8.0f} ny {ny:3d} y+ {r['y_plus']:6.1f} "
                           f"Cf {r['Cf']:.5f} (Dean {r['Cf_dean']:.5f}, {100 * r['error']:+.1f} %) "
-                          f"{r['wall_s']:.1f} s", flush=True)
+                          f"u+ vs log law {100 * r['log_law_dev']:.1f} % {r['wall_s']:.1f} s",
+                          flush=True)
     if comm.rank:
         return
     os.makedirs(args.out, exist_ok=True)
-    sfx = ("_quick" if args.quick else "") + (f"_dplus{args.delta_plus:g}" if args.delta_plus else "")
+    sfx = ("_quick" if args.quick else "") + ("" if args.delta_plus == 50 else f"_dplus{args.delta_plus:g}")
     write_csv(os.path.join(args.out, f"turbulence_channel{sfx}.csv"), rows)
+    plot_profiles(rows, models, os.path.join(args.out, f"turbulence_channel{sfx}_uplus"))
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for model, mk in zip(models, "os"):
@@ -125,10 +146,37 @@ def main(argv=None):
     ax.set_xscale("log")
     ax.set_xlabel("wall time (s, 1 rank)")
     ax.set_ylabel("|Cf / Dean - 1| (%)")
-    ax.set_title("Turbulent channel: skin friction against cost")
+    ax.set_title("Turbulent channel: skin friction against cost"
+                 + (f" (δ+ = {args.delta_plus:g})" if args.delta_plus else " (δ = one cell)"))
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(os.path.join(args.out, f"turbulence_channel{sfx}.png"), dpi=120)
+
+
+def plot_profiles(rows, models, stem: str) -> None:
+    """The finest mesh's u+(y+) of each model and Re_b beside the log law and u+ = y+."""
+    finest = [max((r for r in rows if r["model"] == m and r["Re_b"] == re), key=lambda r: r["ny"])
+              for m in models for re in sorted({r["Re_b"] for r in rows})]
+    write_csv(stem + ".csv", [dict(model=r["model"], Re_b=r["Re_b"], ny=r["ny"], y_plus=float(y),
+                                   u_plus=float(u)) for r in finest for y, u in zip(*r["profile"])])
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    wf = ff.WallFunction(distance=1.0)
+    yl = np.geomspace(11.06, 2.5e3)
+    ax.plot(yl, np.log(wf.E * yl) / wf.kappa, "k-", lw=0.8, label="log law ln(E y+)/κ")
+    yv = np.geomspace(1, 11.06)
+    ax.plot(yv, yv, "k:", lw=0.8, label="u+ = y+")
+    for r, mk in zip(finest, "ov^sd<"):
+        y, u = r["profile"]
+        ax.plot(y, u, mk, ms=3, mfc="none", label=f"{r['model']}, Re_b = {r['Re_b']:.0e} "
+                f"(Re_τ {r['Re_tau']:.0f}, {r['ny']} cells)")
+    ax.set_xscale("log")
+    ax.set_xlabel("y+ (from the real wall)")
+    ax.set_ylabel("u+")
+    ax.set_title("Developed channel at x = 25.5 h: velocity in wall units")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(stem + ".png", dpi=120)
 
 
 if __name__ == "__main__":

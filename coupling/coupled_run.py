@@ -176,6 +176,24 @@ def _read_history(path: str, t_max: float, comm) -> list:
     return comm.bcast(rows, root=0)
 
 
+# Below about 30 particle volumes per cell the cell-wise void fraction of a bed jumps by > 3 %
+# per particle crossing a face: measured in scenes/fluidised_bed.toml, 12 (tetrahedra of a 6^3
+# grid) made the bed oscillate and collapse to ε 0.6, 94 expanded it to Richardson-Zaki's voidage
+CELL_TO_PARTICLE_MIN = 30
+
+
+def _cell_to_particle_volume(cell_volume, particles, comm) -> float:
+    """Median cell volume over the mean particle volume (inf with no particles yet)."""
+    n = particles.n
+    r = particles.radius[:n][particles.alive[:n]]
+    count = comm.allreduce(len(r), op=dx.MPI.SUM)
+    if count == 0:
+        return math.inf
+    v_p = comm.allreduce(float((4 / 3 * math.pi * r**3).sum()), op=dx.MPI.SUM) / count
+    cells = np.concatenate(comm.allgather(np.asarray(cell_volume)))
+    return float(np.median(cells) / v_p)
+
+
 def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wall0: float,
                 restart: str | None = None) -> dict:
     fl = sc.fluid
@@ -192,6 +210,14 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     say(f"[vansdem] coupled ({cfg.mode}): {dem.particles.n_alive} particles, fluid "
         f"{cm.fluid.num_dofs} dofs, dt_f = {dt_f:.4g} s = {N} x dt_p {dt_p:.4g} s, forces "
         f"{', '.join(cfg.forces)}, void fraction '{cfg.void_fraction}'")
+    if cm.two_way:
+        ratio = _cell_to_particle_volume(cm.vf.volume, dem.particles, comm)
+        summary["cell_to_particle_volume"] = ratio
+        if ratio < CELL_TO_PARTICLE_MIN and cfg.void_fraction != "smoothed":
+            say(f"[vansdem] warning: the median cell holds {ratio:.3g} particle volumes (below "
+                f"{CELL_TO_PARTICLE_MIN}): one particle moves α_f by {1 / ratio:.0%} of a cell, "
+                "and the noise drives the fluid through ∂α/∂t; use larger cells or "
+                "void_fraction = 'smoothed'")
     extra = ()
     if cm.two_way:  # what the fluid sees of the particles
         extra = (cm.vf.alpha, cm.vf.fluid_terms()[0])

@@ -1,8 +1,9 @@
-"""Fluid fields at particle centres: u, ∇p, ∇×u and α_f, one evaluation pass per fluid step.
+"""Fluid fields at particle centres: u, ∇p, ∇×u, Du/Dt and α_f, one evaluation pass per fluid step.
 
-∇p and ∇×u are interpolated into cell-wise constants (exact for P1 pressure; the cell-centre value
-for P2 velocity) once per fluid step, so a particle reads them by its cell; u is evaluated at the
-centre with the element's own basis (``Function.eval``)."""
+∇p, ∇×u and the material acceleration Du/Dt = (u - u_old)/Δt + (∇u) u (with the velocity of the
+previous update) are interpolated into cell-wise constants (exact for P1 pressure; the
+cell-centre value for P2 velocity) once per fluid step, so a particle reads them by its cell; u
+is evaluated at the centre with the element's own basis (``Function.eval``)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ fem = dx.dolfinx.fem
 
 
 class FluidFields:
-    def __init__(self, solver, grad_p: bool, curl_u: bool, k_eps: bool = False):
+    def __init__(self, solver, grad_p: bool, curl_u: bool, k_eps: bool = False,
+                 accel: bool = False):
         msh = solver.msh
         self.solver = solver
         self.u = fem.Function(solver.V)
@@ -32,6 +34,14 @@ class FluidFields:
             self.curl_u = fem.Function(D0)
             self._exprs.append((self.curl_u, dx.expression(ufl.curl(self.u), D0)))
         self._ke = (solver.turbulence.k, solver.turbulence.eps) if k_eps else None
+        self.accel = None
+        if accel:
+            self.accel = fem.Function(D0)
+            self._u_old = fem.Function(solver.V)
+            self._inv_dt = fem.Constant(msh, 0.0)
+            self._t_old = None
+            du = self._inv_dt * (self.u - self._u_old) + ufl.grad(self.u) * self.u
+            self._exprs.append((self.accel, dx.expression(du, D0)))
 
     def cell_means(self, n_owned: int, volume: np.ndarray, u=None) -> np.ndarray:
         """Mean of ``u`` (default: the fluid velocity) over each owned cell, (n_owned, 3): the
@@ -48,6 +58,12 @@ class FluidFields:
 
     def update(self) -> None:
         s = self.solver
+        if self.accel is not None:  # the time derivative spans the updates (0 at the first)
+            first = self._t_old is None
+            self._u_old.x.array[:] = s.w.x.array[s.V_to_W] if first else self.u.x.array
+            dt = 0.0 if first else s.t - self._t_old
+            self._inv_dt.value = 1.0 / dt if dt > 0 else 0.0
+            self._t_old = s.t
         self.u.x.array[:] = s.w.x.array[s.V_to_W]
         self.p.x.array[:] = s.w.x.array[s.Q_to_W]
         for f, e in self._exprs:
@@ -65,6 +81,10 @@ class FluidFields:
             for j, f in enumerate(self._ke):
                 out[:, j] = np.asarray(f.eval(xc, c)).ravel()
         return out
+
+    def acceleration(self, cells: np.ndarray) -> np.ndarray:
+        """(n, 3): the fluid's Du/Dt in owned ``cells``."""
+        return self._cellwise(self.accel, cells)
 
     def at(self, x: np.ndarray, cells: np.ndarray, velocity: bool = True):
         """(u, grad_p, curl_u) at points ``x`` in owned ``cells`` (all >= 0); the fields that

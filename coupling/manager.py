@@ -184,7 +184,7 @@ class CouplingManager:
         self.fields = FluidFields(self.fluid, bool(self.flags[F_.GRADP]),
                                   bool(self.flags[F_.SAFFMAN] or self.flags[F_.MAGNUS]
                                        or self.flags[F_.TORQUE]),
-                                  k_eps=self.walk is not None)
+                                  k_eps=self.walk is not None, accel=bool(self.flags[F_.VMASS]))
         self._cell_by_gid = np.full(0, -1, dtype=np.int64)
         self._n_located = -1
         self.times = StepTimes()
@@ -226,16 +226,21 @@ class CouplingManager:
         return out
 
     def _sample(self, cells):
-        """u, ∇p, ∇×u, α_f at the particle centres, on every rank; ``inside`` marks particles
+        """u, ∇p, ∇×u, Du/Dt, α_f at the particle centres, on every rank; ``inside`` marks particles
         whose centre some rank found in the mesh."""
         ps = self.dem.particles
         n = ps.n
         mine = np.flatnonzero(cells >= 0)
-        buf = np.zeros((n, 13 if self.walk is not None else 11))
+        ke_col = 11
+        acc_col = ke_col + (2 if self.walk is not None else 0)
+        vmass = self.fields.accel is not None
+        buf = np.zeros((n, acc_col + (3 if vmass else 0)))
         u, gp, cu = self.fields.at(ps.x[mine], cells[mine], velocity=not self.implicit)
         buf[mine, 0:3], buf[mine, 3:6], buf[mine, 6:9] = u, gp, cu
         if self.walk is not None:
-            buf[mine, 11:13] = self.fields.k_eps(ps.x[mine], cells[mine])
+            buf[mine, ke_col:acc_col] = self.fields.k_eps(ps.x[mine], cells[mine])
+        if vmass:
+            buf[mine, acc_col:] = self.fields.acceleration(cells[mine])
         if self.two_way:
             a = self.vf.alpha
             if self.config.void_fraction == "smoothed":
@@ -258,8 +263,9 @@ class CouplingManager:
         buf = self._allsum(buf)
         inside = buf[:, 10] > 0.5
         buf[~inside, 9] = 1.0  # no fluid there: its forces are zeroed after evaluation
-        ke = buf[:, 11:13] if self.walk is not None else None
-        return buf[:, 0:3], buf[:, 3:6], buf[:, 6:9], buf[:, 9], inside, ke
+        ke = buf[:, ke_col:acc_col] if self.walk is not None else None
+        accel = buf[:, acc_col:] if vmass else np.zeros((n, 3))
+        return buf[:, 0:3], buf[:, 3:6], buf[:, 6:9], accel, buf[:, 9], inside, ke
 
     # --- the coupled step -------------------------------------------------------------------------
     def initialise(self) -> None:
@@ -326,7 +332,7 @@ class CouplingManager:
             t0 = now
         cells = self._cell_by_gid[ps.gid[: ps.n]]
         self.fields.update()
-        u, gp, cu, eps, inside, ke = self._sample(cells)
+        u, gp, cu, accel, eps, inside, ke = self._sample(cells)
         n = ps.n
         u_prime = None
         if self.walk is not None and n:  # the eddy each particle is in, on top of the mean flow
@@ -341,11 +347,12 @@ class CouplingManager:
         Fh = np.zeros((n, 3))
         Th = np.zeros((n, 3))
         to_fluid = np.zeros((n, 3))
+        added = np.zeros(n)
         if n:
-            evaluate(self.flags, n, ps.radius, ps.v, ps.omega, u, gp, cu, eps, self.rho, self.mu,
-                     self.gravity, beta, Fh, Th, to_fluid)
+            evaluate(self.flags, n, ps.radius, ps.v, ps.omega, u, gp, cu, accel, eps, self.rho,
+                     self.mu, self.gravity, beta, Fh, Th, to_fluid, added)
             out = ~inside
-            beta[out] = 0.0
+            beta[out] = added[out] = 0.0
             Fh[out] = Th[out] = to_fluid[out] = 0.0
             self.outside += int(np.count_nonzero(out & ps.alive[:n]))
         t2 = time.perf_counter()
@@ -353,10 +360,12 @@ class CouplingManager:
 
         N, dt_p = self.sub_steps(dt_f)
         gid_before = ps.gid[:n].copy()
+        vmass = self.fields.accel is not None
+        v_before = ps.v[:n].copy() if vmass else None
         if self.config.frozen_particles:
             self.dem.t += dt_f
         else:
-            self.dem.advance(N, dt_p, External(Fh, Th, beta, u))
+            self.dem.advance(N, dt_p, External(Fh, Th, beta, u, added if vmass else None))
         t3 = time.perf_counter()
         T.dem += t3 - t2
 
@@ -370,6 +379,10 @@ class CouplingManager:
             beta, u, Fh, to_fluid = beta[old], u[old], Fh[old], to_fluid[old]
             if u_prime is not None:
                 u_prime = u_prime[old]
+            if vmass:
+                added, v_before = added[old], v_before[old]
+        if vmass:  # the virtual mass's implicit part, -m_a dv/dt over the step, on the fluid too
+            to_fluid = to_fluid - added[:, None] * (ps.v[:m] - v_before) / dt_f
         cells = self._locate()
         t4 = time.perf_counter()
         T.locate += t4 - t3

@@ -83,6 +83,19 @@ def read_particles_vtk(path: str) -> dict:
     return out
 
 
+def bed_voidage(z, radius, area: float, floor: float, core=(0.25, 0.75)) -> dict:
+    """A fluidised bed's height above ``floor`` (its surface: where 99 % of the centres lie
+    below, plus a radius), its mean voidage over that height and its core voidage over the
+    fractions ``core`` of it (away from the distributor and the surface, where cells straddle)."""
+    z = np.asarray(z, float)
+    r = np.asarray(radius, float) * np.ones_like(z)
+    height = float(np.quantile(z, 0.99) + r.mean() - floor)
+    solids = float((4 / 3 * np.pi * r**3).sum())
+    lo, hi = (floor + c * height for c in core)
+    return dict(height=height, eps_mean=1 - solids / (area * height),
+                eps_core=1 - float(slab_solid_fraction(z, r, area, [lo, hi])[0]))
+
+
 def slab_solid_fraction(z, radius, area: float, edges) -> np.ndarray:
     """Solid fraction of horizontal slabs [edges[k], edges[k+1]] of cross-section ``area``, with
     each sphere cut exactly by the slab planes (cap volumes), so slabs may be thinner than a

@@ -31,12 +31,14 @@ REBUILD, GROW_RECORDS, DONE = 1, 2, 0
 class External:
     """Per-particle fluid forces held constant over an ``advance`` call (rows follow the current
     particle order, see :attr:`DEMSolver.particles`): force and torque (N, N m), and a drag
-    coefficient β (kg/s) with the fluid velocity u, applied implicitly as β (u - v)."""
+    coefficient β (kg/s) with the fluid velocity u, applied implicitly as β (u - v); and an
+    added mass (kg, the virtual-mass force's -m_a dv/dt; None: none)."""
 
     force: np.ndarray
     torque: np.ndarray
     beta: np.ndarray
     u: np.ndarray
+    added_mass: np.ndarray | None = None
 
 
 @njit(cache=True)
@@ -67,7 +69,7 @@ def _remove_at_outlets(x, alive, n, outlets):
 def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, material, gid, alive, n,
              x_ref, half_skin2, start, nbr, hist, pairs, rolling, bounds, spill, Fs, Ts, geom,
              near, tstart, tlist, outlets, gravity, F, T, wfeat, whist, winfo, ended, records,
-             n_rec, has_ext, ext_F, ext_T, beta, u_fluid):
+             n_rec, has_ext, ext_F, ext_T, beta, u_fluid, added):
     """Steps until done, or a rebuild is due (status 1: the step's kick and drift are done), or
     the record buffer may overflow (status 2, after a completed step)."""
     steps = 0
@@ -75,7 +77,7 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
     while steps < n_steps:
         if not resume:
             moved = kick_drift(x, v, omega, F, T, mass, inertia, n, 0.5 * dt, dt, gravity, has_ext,
-                               ext_F, ext_T, beta, u_fluid, x_ref, half_skin2)
+                               ext_F, ext_T, beta, u_fluid, added, x_ref, half_skin2)
             gone = _remove_at_outlets(x, alive, n, outlets)
             if gone > 0 or moved > 0:
                 return steps, t, n_rec, n_over, REBUILD
@@ -91,7 +93,7 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
             if n_end > 0:
                 n_rec = collect_records(ended, near, records, n_rec)
         kick(v, omega, F, T, mass, inertia, n, 0.5 * dt, gravity, has_ext, ext_F, ext_T, beta,
-             u_fluid)
+             u_fluid, added)
         steps += 1
         if n_rec + near.shape[0] * MAX_WALL_CONTACTS > records.shape[0]:
             return steps, t, n_rec, n_over, GROW_RECORDS
@@ -295,16 +297,18 @@ class DEMSolver:
         has_ext = external is not None
         n = ps.n
         if has_ext:
+            added = np.zeros(n) if external.added_mass is None else external.added_mass
             ext = (np.ascontiguousarray(external.force, float), np.ascontiguousarray(external.torque, float),
-                   np.ascontiguousarray(external.beta, float), np.ascontiguousarray(external.u, float))
-            for a, name in zip(ext, ("force", "torque", "beta", "u")):
+                   np.ascontiguousarray(external.beta, float), np.ascontiguousarray(external.u, float),
+                   np.ascontiguousarray(added, float))
+            for a, name in zip(ext, ("force", "torque", "beta", "u", "added_mass")):
                 if len(a) != n:
                     raise DEMError(f"external.{name}: {len(a)} rows for {n} particles")
         order = self._ensure_list()
         if has_ext and order is not None:  # rows were re-sorted: the fluid forces follow
             ext = tuple(a[order] for a in ext)
         elif not has_ext:
-            ext = (self.F[:0], self.T[:0], np.zeros(0), self.F[:0])
+            ext = (self.F[:0], self.T[:0], np.zeros(0), self.F[:0], np.zeros(0))
         if not self._forces_current:  # forces at the current positions for the first half kick
             self._compute_forces(dt)
         half_skin2 = (0.5 * self._skin) ** 2

@@ -14,7 +14,9 @@ boundaries; lengths in metres.
   reattaches about 6 h behind the step).
 * ``bed``: fluidised-bed column, a box or a cylinder (axis z); ``inlet`` (distributor, z = 0),
   ``outlet`` (z = height), ``wall``.
-* ``closed-box``: a box with faces ``xmin`` ... ``zmax``.
+* ``closed-box``: a box with faces ``xmin`` ... ``zmax``; unstructured by ``level``, or, with
+  ``cells = [nx, ny, nz]``, a structured grid of nx x ny x nz hexahedra, each split into
+  tetrahedra (so that a plane such as a distributor can sit on cell faces).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ DEFAULTS = {
     "pipe": dict(length=1.0, radius=0.05, level=0),
     "bfs": dict(step_height=0.0127, upstream_length=4.0, downstream_length=30.0, level=0),
     "bed": dict(shape="cylinder", width=0.1, depth=0.1, height=0.5, level=0),
-    "closed-box": dict(lx=0.1, ly=0.1, lz=0.1, level=0),
+    "closed-box": dict(lx=0.1, ly=0.1, lz=0.1, level=0, cells=[]),
 }
 
 
@@ -43,6 +45,13 @@ def check(kind: str, p: dict) -> dict:
             if not (isinstance(v, (int, np.integer)) and 0 <= v <= 6):
                 raise MeshError(f"{kind}: level = {v!r}: an integer in 0..6")
             q[k] = int(v)
+        elif k == "cells":
+            ok = isinstance(v, (list, tuple)) and (len(v) == 0 or (
+                len(v) == 3 and all(isinstance(c, (int, np.integer)) and c >= 1 for c in v)))
+            if not ok:
+                raise MeshError(f"{kind}: cells = {v!r}: [nx, ny, nz], three positive integers "
+                                "(or [] for an unstructured mesh by level)")
+            q[k] = [int(c) for c in v]
         elif k == "shape":
             if v not in ("box", "cylinder"):
                 raise MeshError(f"{kind}: shape = {v!r}: 'box' or 'cylinder'")
@@ -172,10 +181,19 @@ def bed(gmsh, shape, width, depth, height, level):
     _mesh(gmsh, 3, size / 6 * 0.5**level)
 
 
-def closed_box(gmsh, lx, ly, lz, level):
+def closed_box(gmsh, lx, ly, lz, level, cells=()):
     occ = gmsh.model.occ
     occ.addBox(0, 0, 0, lx, ly, lz)
     occ.synchronize()
+    if cells:  # transfinite: each edge gets the cell count of the axis it runs along
+        mesh = gmsh.model.mesh
+        for _, c in gmsh.model.getEntities(1):
+            lo_hi = np.array(gmsh.model.getBoundingBox(1, c)).reshape(2, 3)
+            mesh.setTransfiniteCurve(c, cells[int(np.argmax(np.ptp(lo_hi, axis=0)))] + 1)
+        for _, f in gmsh.model.getEntities(2):
+            mesh.setTransfiniteSurface(f)
+        for _, v in gmsh.model.getEntities(3):
+            mesh.setTransfiniteVolume(v)
     L = (lx, ly, lz)
     rules = []
     for a in range(3):

@@ -2,6 +2,7 @@
 against Ergun, the momentum balance of the source term, and the parallel run."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -106,13 +107,13 @@ def _start_above_a_rank_boundary(tm, comm):
 
 
 def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pressure-gradient"),
-              start=(0.0101, 0.0099, 0.032), tm=None):
+              start=(0.0101, 0.0099, 0.032), tm=None, rho_p=RHO_P):
     """One sphere released at rest in a closed box of liquid (2 x 2 x 4 cm, 2k tetrahedra)."""
     tm = tm or _box(comm)
     params = FluidParams(density=1000.0, viscosity=mu, dt=dt, scheme="bdf1", gravity=G,
                          steady=mode == "one-way")
     ps = ParticleSet()
-    ps.add([start], radius=d / 2, density=RHO_P)
+    ps.add([start], radius=d / 2, density=rho_p)
     dem = DEMSolver(ps, _materials(), gravity=G, pair_contacts=mode == "four-way")
     cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params,
                          {k: NoSlip() for k in tm.facet_names}, dem,
@@ -127,11 +128,11 @@ def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pr
     return np.array(t), np.array(v), cm, owners
 
 
-def _terminal_sn(d, mu, rho=1000.0):
+def _terminal_sn(d, mu, rho=1000.0, rho_p=RHO_P):
     def balance(v):
         re = rho * d * v / mu
         cd = 24 / re * (1 + 0.15 * re**0.687)
-        return 0.5 * rho * cd * math.pi * d * d / 4 * v * v - (RHO_P - rho) * 9.81 * math.pi * d**3 / 6
+        return 0.5 * rho * cd * math.pi * d * d / 4 * v * v - (rho_p - rho) * 9.81 * math.pi * d**3 / 6
     return brentq(balance, 1e-12, 10.0)
 
 
@@ -154,6 +155,51 @@ def test_one_way_transient_has_the_stokes_time_constant(comm):
     vt = _terminal_sn(d, mu)
     exact = vt * (1 - np.exp(-t / tau))
     assert np.max(np.abs(v - exact)) < 0.01 * vt
+
+
+def test_virtual_mass_lengthens_the_time_constant_by_the_added_mass(comm):
+    """The same sphere with the virtual mass (C_vm = 1/2) at ρ_p/ρ = 1.2, where it matters:
+    τ = (ρ_p + ρ/2) d²/(18 μ), 42 % longer than without it, the terminal velocity unchanged;
+    v(t) within 1 % of v_t (1 - exp(-t/τ)), and 10 % away from the curve without added mass."""
+    d, mu, rho_p = 2e-4, 0.1, 1200.0
+    tau = (rho_p + 0.5 * 1000.0) * d * d / (18 * mu)
+    t, v, _, _ = _settling(comm, "one-way", d, mu, tau / 20, 60, rho_p=rho_p,
+                           forces=("drag:schiller-naumann", "pressure-gradient", "virtual-mass"))
+    vt = _terminal_sn(d, mu, rho_p=rho_p)
+    exact = vt * (1 - np.exp(-t / tau))
+    assert np.max(np.abs(v - exact)) < 0.01 * vt
+    without = vt * (1 - np.exp(-t * 18 * mu / (rho_p * d * d)))
+    assert np.max(np.abs(v - without)) > 0.1 * vt
+
+
+@pytest.mark.parametrize("forces, ratio", [
+    (("pressure-gradient", "virtual-mass"), 1.5 / 1.0),  # (1 + C) ρ / (ρ_p + C ρ)
+    (("pressure-gradient",), 1000.0 / 500.0)])           # ρ / ρ_p
+def test_a_light_sphere_in_a_uniformly_accelerating_liquid(comm, forces, ratio):
+    """Plug flow accelerating at a (linear inlet ramp, slip walls; ∇p = -ρ a): a sphere of
+    ρ_p = ρ/2 without drag accelerates at (1 + C_vm) ρ/(ρ_p + C_vm ρ) a = 1.5 a with the
+    virtual mass (the fluid's Du/Dt held, the added mass in the kick) and at ρ/ρ_p a = 2 a
+    without it (Auton, Hunt & Prud'homme 1988); to 1e-9 at every step."""
+    from meshes.benchmarks import box
+
+    tm = box(comm, [0, 0, 0], [0.02, 0.01, 0.01], [4, 2, 2])
+    a, dt = 0.01, 0.01
+    params = FluidParams(density=1000.0, viscosity=1e-3, dt=dt, scheme="bdf1")
+    inlet = VelocityInlet(velocity=a * 1.0, direction=(1.0, 0.0, 0.0), ramp_time=1.0,
+                          ramp="linear", rim="inlet")
+    bnd = {"xmin": inlet, "xmax": Outlet(), **{k: Slip() for k in ("ymin", "ymax", "zmin", "zmax")}}
+    ps = ParticleSet()
+    ps.add([(0.01, 0.005, 0.005)], radius=5e-4, density=500.0)
+    dem = DEMSolver(ps, _materials(), gravity=(0.0, 0.0, 0.0), pair_contacts=False)
+    cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params, bnd, dem,
+                         CouplingConfig(mode="one-way", forces=forces))
+    v = []
+    for _ in range(12):
+        cm.step(dt)
+        v.append(ps.v[0].copy())
+    acc = np.diff(np.array(v), axis=0) / dt
+    assert np.allclose(acc[:, 0], ratio * a, rtol=1e-9, atol=0)
+    assert np.allclose(acc[:, 1:], 0.0, atol=1e-9 * a)
 
 
 def test_two_way_settling_sphere_in_a_large_box(comm):
@@ -231,6 +277,57 @@ def test_fixed_bed_pressure_drop_is_ergun(comm, method, tol):
     for err, balance in _bed(comm, method, (1e-3, 5e-2)):
         assert abs(err) < tol
         assert balance < 1e-10
+
+
+def _richardson_zaki_bed(d, rho_p, rho, mu, U):
+    """u_t of Di Felice's drag at ε = 1, Richardson-Zaki's ε with Rowe's (1987) n(Re_t), and the
+    drag law's own homogeneous equilibrium β(ε) U/ε = ε V (ρ_p - ρ) g (model A)."""
+    w = math.pi / 6 * d**3 * (rho_p - rho) * 9.81
+    u_t = brentq(lambda u: di_felice.beta(d, 1.0, u, rho, mu) * u - w, 1e-9, 10.0)
+    re_t = rho * d * u_t / mu
+    n = (4.7 + 0.41 * re_t**0.75) / (1 + 0.175 * re_t**0.75)
+    eq = brentq(lambda e: di_felice.beta(d, e, U / e, rho, mu) * U / e - e * w, 0.3, 0.999)
+    return u_t, (U / u_t) ** (1 / n), eq
+
+
+@pytest.mark.slow
+def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
+    """scenes/fluidised_bed.toml (3840 glass spheres of 0.5 mm in a 1 cm column, U = 0.3 u_t,
+    four-way, 3 s): over the last second the bed's voidage (from its height) within 5 % of
+    Richardson-Zaki's 0.760 (measured 0.764, +0.6 %) and the pressure drop over the bed, less
+    the hydrostatic part, within 2 % of its buoyant weight (measured -1.1 %).  Not asserted: the
+    core (the middle half of the height) is denser, 0.70 (-8 %), and fluctuates by ±0.03."""
+    import csv
+    import glob
+
+    from coupling.postprocess import bed_voidage, read_particles_vtk
+    from coupling.run import run_scene
+    from coupling.scene import load_scene
+
+    sc = load_scene(os.path.join(os.path.dirname(os.path.dirname(__file__)), "scenes",
+                                 "fluidised_bed.toml"))
+    out = tmp_path / "out"
+    summary = run_scene(sc, output_dir=str(out), comm=dx.MPI.COMM_WORLD)
+    assert summary["cell_to_particle_volume"] > 30
+    d, rho, mu, U, A = 5e-4, 1000.0, 0.01, 5.084e-3, 1e-4
+    u_t, eps_rz, eps_law = _richardson_zaki_bed(d, RHO_P, rho, mu, U)
+    assert U / u_t == pytest.approx(0.3, rel=1e-3) and eps_rz == pytest.approx(0.760, abs=1e-3)
+    floor = sc.particles.planes[0]["point"][2]
+    frames = sorted(glob.glob(str(out / "particles" / "particles_*.vtk")))
+    t_end, dt_out = sc.scene.end_time, sc.scene.output_interval
+    late = [f for k, f in enumerate(frames) if k * dt_out >= t_end - 1.0 - 1e-9]
+    assert len(late) >= 10
+    beds = [bed_voidage(p["x"][:, 2], p["radius"], A, floor) for p in map(read_particles_vtk, late)]
+    eps = np.mean([b["eps_mean"] for b in beds])
+    assert abs(eps / eps_rz - 1) < 0.05, (eps, eps_rz, eps_law)
+    rows = list(csv.DictReader(open(out / "history.csv")))
+    t = np.array([float(r["t"]) for r in rows])
+    dp = np.array([float(r["dp"]) for r in rows])[t >= t_end - 1.0].mean()
+    z_probes = [q[2] for q in sc.fluid.probes.points]
+    bed = dp - rho * 9.81 * (z_probes[1] - z_probes[0])
+    n_p = len(read_particles_vtk(late[-1])["x"])
+    weight = n_p * math.pi / 6 * d**3 * (RHO_P - rho) * 9.81 / A
+    assert abs(bed / weight - 1) < 0.02, (bed, weight)
 
 
 @pytest.mark.mpi

@@ -160,12 +160,14 @@ def test_realizable_c_mu_is_0_09_like_in_equilibrium_shear():
         assert val == pytest.approx(expect, abs=tol)
 
 
-@pytest.mark.parametrize("re_b, ny", [(3e4, 6), (1e5, 12)])
-def test_channel_skin_friction_matches_dean(comm, re_b, ny):
+@pytest.mark.parametrize("re_b, ny, delta_plus", [(1e4, 12, 50.0), (3e4, 6, 0), (1e5, 12, 0)])
+def test_channel_skin_friction_matches_dean(comm, re_b, ny, delta_plus):
     """Developed half channel with wall functions (benchmarks/turbulence_channel.py): Cf within
-    5 % of Dean's 0.073 Re_b^-0.25 (measured -2.1 % and -0.9 %, y+ 97 and 158)."""
+    5 % of Dean's 0.073 Re_b^-0.25, at δ+ = 50 on a mesh whose wall cell is below δ (measured
+    +0.1 %), and with δ one cell height on coarse meshes (measured -2.1 % and -0.9 %, y+ 97
+    and 158)."""
     channel = _channel()
-    r = channel(comm, re_b, "k-epsilon", ny)
+    r = channel(comm, re_b, "k-epsilon", ny, delta_plus=delta_plus)
     assert abs(r["error"]) < 0.05 and r["floored"] == 0
     assert 30 < r["y_plus"] < 300  # the log layer, where the wall function holds
 
@@ -219,7 +221,7 @@ def test_low_reynolds_case_of_the_study_runs(comm, model):
     (measured -2.3 % standard, +0.1 % realizable; 10 % allowed, the correlation's own
     uncertainty there)."""
     channel = _channel()
-    r = channel(comm, 2600, model, 4, steps=100)
+    r = channel(comm, 2600, model, 4, steps=100, delta_plus=0)  # δ = h/5: δ+ ≈ 19
     assert r["floored"] == 0 and math.isfinite(r["Cf"])
     assert abs(r["error"]) < 0.10
 

@@ -3,10 +3,11 @@
 The scene's force list becomes an integer flag vector (see :data:`coupling.forces.FORCES`), so the
 kernel compiles once and caches; a force that is off costs one branch per particle.  Drag comes
 out as a coefficient β (kg/s) for the DEM's implicit kick, F_drag = β (u - v); everything else is
-a force/torque held over the fluid step.  ``to_fluid`` is the part of the held force whose
-reaction acts on the fluid: lifts always, the pressure-gradient force only in VANS model B (in
-model A it is the α∇p term of the fluid equation), buoyancy never (its reaction is the
-hydrostatic pressure)."""
+a force/torque held over the fluid step, and the virtual mass's added mass for the kick.
+``to_fluid`` is the part of the held force whose reaction acts on the fluid: lifts and the
+virtual mass's held part always, the pressure-gradient force only in VANS model B (in model A
+it is the α∇p term of the fluid equation), buoyancy never (its reaction is the hydrostatic
+pressure)."""
 
 import math
 
@@ -14,11 +15,11 @@ import numpy as np
 from numba import njit, prange
 
 from . import (beetstra, buoyancy, di_felice, gidaspow, magnus, pressure_gradient, rong,
-               rotational_drag, saffman_mei, schiller_naumann)
+               rotational_drag, saffman_mei, schiller_naumann, virtual_mass)
 
 # flag vector layout
-DRAG, GRADP, BUOY, SAFFMAN, MAGNUS, TORQUE, MODEL_B = range(7)
-N_FLAGS = 7
+DRAG, GRADP, BUOY, SAFFMAN, MAGNUS, TORQUE, MODEL_B, VMASS = range(8)
+N_FLAGS = 8
 DRAG_LAWS = {"none": 0, "di-felice": 1, "schiller-naumann": 2, "gidaspow": 3, "rong": 4,
              "beetstra": 5}
 
@@ -39,10 +40,10 @@ def drag_beta(law, d, eps, w, rho, mu):
 
 
 @njit(cache=True, parallel=True)
-def evaluate(flags, n, radius, v, omega, u, grad_p, curl_u, eps, rho, mu, g,
-             beta, F, T, to_fluid):
-    """Fill beta (n,), F, T, to_fluid (n, 3) from the particle state and the fluid fields at the
-    particle centres."""
+def evaluate(flags, n, radius, v, omega, u, grad_p, curl_u, accel, eps, rho, mu, g,
+             beta, F, T, to_fluid, added):
+    """Fill beta, added (n,), F, T, to_fluid (n, 3) from the particle state and the fluid fields
+    at the particle centres (``accel``: the fluid's Du/Dt, read with the virtual mass only)."""
     for i in prange(n):
         d = 2.0 * radius[i]
         vp = math.pi * d**3 / 6.0
@@ -59,6 +60,9 @@ def evaluate(flags, n, radius, v, omega, u, grad_p, curl_u, eps, rho, mu, g,
             saffman_mei.force(d, w, curl_u[i], rho, mu, Fi)
         if flags[MAGNUS]:
             magnus.force(d, w, Om, rho, mu, Fi)
+        if flags[VMASS]:
+            virtual_mass.force(vp, rho, accel[i], Fi)
+            added[i] = virtual_mass.added_mass(vp, rho)
         for k in range(3):
             to_fluid[i, k] = Fi[k]
         if flags[GRADP]:
