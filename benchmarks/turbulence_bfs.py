@@ -6,12 +6,15 @@ Step height H = 12.7 mm, inlet channel 8 H (expansion ratio 1.125), 4 H upstream
 downstream (``meshes`` generator ``bfs``); Re_H = U H / ν = 36,000 with a uniform inlet U and 5 %
 intensity (the experiment had a developed boundary layer of about 1.5 H at the step: a uniform
 inlet over only 4 H is a simplification of this benchmark); wall functions on every wall with δ
-half the local mesh size; BDF1 pseudo-time to t = 3 s (about 7 flow-throughs of the domain).
+half the local mesh size, or (``--delta-over-h``) one δ at every level, so that refining converges
+one formulation (as in turbulence_channel.py); BDF1 pseudo-time to t = 3 s (about 7
+flow-throughs of the domain).
 x_r is where the floor's (slip) velocity changes sign the last time behind the step.
 
     python3 benchmarks/turbulence_bfs.py [--quick]
+    python3 benchmarks/turbulence_bfs.py --delta-over-h 0.125    # δ = H/8, levels 0-2
 
-Writes benchmarks/results/turbulence_bfs.csv and .png.
+Writes benchmarks/results/turbulence_bfs[_quick][_deltaX].csv and .png.
 """
 
 from __future__ import annotations
@@ -46,10 +49,12 @@ def reattachment(x, ux):
     return float(x[i] + (x[i + 1] - x[i]) * (-ux[i]) / (ux[i + 1] - ux[i]))
 
 
-def bfs(comm, model: str, level: int, end_time: float = 3.0, dt: float = 0.005) -> dict:
+def bfs(comm, model: str, level: int, end_time: float = 3.0, dt: float = 0.005,
+        delta_over_h: float = 0.0) -> dict:
     U, re_h = 1.0, 36000.0
     tm = load("bfs", comm, level=level)
-    delta = H / 4 * 0.5**level  # half the far-field mesh size H/2 * 0.5^level
+    # default: half the far-field mesh size H/2 * 0.5^level
+    delta = H * delta_over_h if delta_over_h > 0 else H / 4 * 0.5**level
     wf = ff.WallFunction(distance=delta)
     specs = {"inlet": ff.VelocityInlet(velocity=U, direction=(1.0, 0.0),
                                        turbulence_length=0.07 * 16 * H),
@@ -62,7 +67,8 @@ def bfs(comm, model: str, level: int, end_time: float = 3.0, dt: float = 0.005) 
         for _ in range(int(round(end_time / dt))):
             s.step()
     except ff.FluidError as e:  # reported in the table, not hidden
-        return dict(model=model, level=level, cells=tm.num_cells(), x_r=float("nan"),
+        return dict(model=model, level=level, cells=tm.num_cells(), delta_over_h=delta / H,
+                    x_r=float("nan"),
                     error=float("nan"), wall_s=time.perf_counter() - t0,
                     floored=s.turbulence.floored, failed=str(e).split(":")[0])
     wall = time.perf_counter() - t0
@@ -73,7 +79,7 @@ def bfs(comm, model: str, level: int, end_time: float = 3.0, dt: float = 0.005) 
     us = np.concatenate(comm.allgather(u[fl, 0]))
     order = np.argsort(xs)
     xr = reattachment(xs[order] / H, us[order])
-    return dict(model=model, level=level, cells=tm.num_cells(), x_r=xr,
+    return dict(model=model, level=level, cells=tm.num_cells(), delta_over_h=delta / H, x_r=xr,
                 error=xr / X_R_EXPERIMENT - 1, wall_s=wall, floored=s.turbulence.floored,
                 failed="")
 
@@ -81,14 +87,17 @@ def bfs(comm, model: str, level: int, end_time: float = 3.0, dt: float = 0.005) 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--delta-over-h", type=float, default=0.0,
+                    help="wall-function distance δ/H held at every level (default 0: half the "
+                         "local mesh size); adds level 2")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     comm = dx.MPI.COMM_WORLD
-    levels = (0,) if args.quick else (0, 1)
+    levels = (0,) if args.quick else ((0, 1, 2) if args.delta_over_h else (0, 1))
     rows = []
     for model in ("k-epsilon", "realizable-k-epsilon"):
         for level in levels:
-            r = bfs(comm, model, level)
+            r = bfs(comm, model, level, delta_over_h=args.delta_over_h)
             rows.append(r)
             if comm.rank == 0:
                 print(f"{model:22s} level {level} ({r['cells']} cells): x_r = {r['x_r']:.2f} H "
@@ -97,7 +106,7 @@ def main(argv=None):
     if comm.rank:
         return
     os.makedirs(args.out, exist_ok=True)
-    sfx = "_quick" if args.quick else ""
+    sfx = ("_quick" if args.quick else "") + (f"_delta{args.delta_over_h:g}" if args.delta_over_h else "")
     write_csv(os.path.join(args.out, f"turbulence_bfs{sfx}.csv"), rows)
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
@@ -109,7 +118,8 @@ def main(argv=None):
     ax.set_xscale("log")
     ax.set_xlabel("wall time (s, 1 rank)")
     ax.set_ylabel("reattachment length x_r / H")
-    ax.set_title("Backward-facing step, Re_H = 36,000")
+    ax.set_title("Backward-facing step, Re_H = 36,000"
+                 + (f" (δ = {args.delta_over_h:g} H)" if args.delta_over_h else ""))
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(os.path.join(args.out, f"turbulence_bfs{sfx}.png"), dpi=120)

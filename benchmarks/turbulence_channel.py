@@ -133,7 +133,8 @@ def main(argv=None):
         return
     os.makedirs(args.out, exist_ok=True)
     sfx = ("_quick" if args.quick else "") + ("" if args.delta_plus == 50 else f"_dplus{args.delta_plus:g}")
-    write_csv(os.path.join(args.out, f"turbulence_channel{sfx}.csv"), rows)
+    write_csv(os.path.join(args.out, f"turbulence_channel{sfx}.csv"), rows,
+              columns=[k for k in rows[0] if k != "profile"])
     plot_profiles(rows, models, os.path.join(args.out, f"turbulence_channel{sfx}_uplus"))
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))

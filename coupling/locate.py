@@ -5,8 +5,8 @@ simplex through the cell's vertices, in numba); only the points that left it go 
 bounding-box tree, whose candidates get the same barycentric test (DOLFINx 0.5's
 ``compute_colliding_cells`` misses points within ~1e-6 of a face).  Cells are taken as straight
 simplices: on a curved (second-order) mesh a point within the curvature of a boundary face may be
-reported outside.  Each rank searches its *owned* cells only, so a point
-has at most one owner (a point on a face between ranks: both find it; the lower rank keeps it,
+reported outside.  Each rank searches its *owned* cells only (for particles, which every rank
+holds alike, only those that no rank found still in their cell), so a point has at most one owner (a point on a face between ranks: both find it; the lower rank keeps it,
 see :meth:`Locator.claim`).
 """
 
@@ -96,11 +96,20 @@ class Locator:
         self.searches += len(x)
         return found
 
-    def update(self, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
-        """Cells of x: kept where the point is still inside, searched for elsewhere."""
+    def update(self, x: np.ndarray, cells: np.ndarray, shared: bool = False) -> np.ndarray:
+        """Cells of x: kept where the point is still inside, searched for elsewhere.  With
+        ``shared`` (collective: every rank holds the same rows x) a point its owner rank kept
+        is searched nowhere else, so only the points that left their cell go through the
+        trees; without it each rank searches every point it does not keep."""
         keep = self.inside(x, cells)
         out = np.where(keep, cells, -1)
-        redo = np.flatnonzero(~keep)
+        comm = self.msh.comm
+        if shared and comm.size > 1:
+            kept = keep.astype(np.int8)
+            comm.Allreduce(dx.MPI.IN_PLACE, kept, op=dx.MPI.MAX)
+            redo = np.flatnonzero(kept == 0)
+        else:
+            redo = np.flatnonzero(~keep)
         out[redo] = self.search(x[redo])
         return out
 

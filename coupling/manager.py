@@ -205,7 +205,7 @@ class CouplingManager:
             grown = np.full(max(ps.next_gid, 2 * len(self._cell_by_gid)), -1, dtype=np.int64)
             grown[: len(self._cell_by_gid)] = self._cell_by_gid
             self._cell_by_gid = grown
-        cells = self.loc.update(ps.x[:n], self._cell_by_gid[gid])
+        cells = self.loc.update(ps.x[:n], self._cell_by_gid[gid], shared=True)
         cells[~ps.alive[:n]] = -1
         cells = self.loc.claim(cells)
         self._cell_by_gid[gid] = cells

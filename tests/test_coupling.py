@@ -106,6 +106,32 @@ def _start_above_a_rank_boundary(tm, comm):
     return (0.0101, 0.0099, 0.032)
 
 
+@pytest.mark.mpi
+def test_particles_that_stay_in_their_cell_are_searched_nowhere(comm):
+    """Shared rows (the replicated DEM): after the first location, a point its owner rank still
+    finds in its cell goes through no rank's tree; points that moved are searched, found by
+    exactly one rank, and agree with a fresh search."""
+    tm = _box(comm)
+    loc = Locator(tm.mesh)
+    rng = np.random.default_rng(3)
+    x = rng.uniform([0.001] * 3, [0.019, 0.019, 0.039], (2000, 3))
+    cells = loc.claim(loc.update(x, np.full(len(x), -1), shared=True))
+    first = loc.searches
+    assert first == len(x)  # nothing known yet: every rank searches everything
+    cells = loc.claim(loc.update(x, cells, shared=True))
+    assert loc.searches == first  # nobody moved: no search at all (before: the others' rows)
+    sel = np.flatnonzero(np.all(x < [0.0155, 0.0155, 0.0355], axis=1))[:100]
+    x[sel] += 3e-3  # these leave their cells (cells are about 3.3 mm), not the box
+    cells = loc.claim(loc.update(x, cells, shared=True))
+    moved = loc.searches - first
+    assert 0 < moved <= 100
+    owners = np.zeros(len(x), dtype=np.int64)
+    comm.Allreduce((cells >= 0).astype(np.int64), owners, op=dx.MPI.SUM)
+    assert np.all(owners == 1)
+    fresh = loc.claim(loc.search(x))
+    assert np.array_equal(fresh, cells)
+
+
 def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pressure-gradient"),
               start=(0.0101, 0.0099, 0.032), tm=None, rho_p=RHO_P):
     """One sphere released at rest in a closed box of liquid (2 x 2 x 4 cm, 2k tetrahedra)."""
@@ -118,13 +144,16 @@ def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pr
     cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params,
                          {k: NoSlip() for k in tm.facet_names}, dem,
                          CouplingConfig(mode=mode, forces=forces))
-    t, v, owners = [], [], []
+    def owner():
+        return comm.allreduce(comm.rank if cm._cell_by_gid[0] >= 0 else comm.size, op=dx.MPI.MIN)
+
+    cm.initialise()
+    t, v, owners = [], [], [owner()]  # the start too: the first step may already cross
     for _ in range(steps):
         cm.step(dt)
         t.append(dem.t)
         v.append(-ps.v[0, 2])
-        owners.append(comm.allreduce(comm.rank if cm._cell_by_gid[0] >= 0 else comm.size,
-                                     op=dx.MPI.MIN))
+        owners.append(owner())
     return np.array(t), np.array(v), cm, owners
 
 
