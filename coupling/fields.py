@@ -1,7 +1,7 @@
 """Fluid fields at particle centres: u, ∇p, ∇×u, Du/Dt and α_f, one evaluation pass per fluid step.
 
-∇p, ∇×u and the material acceleration Du/Dt = (u - u_old)/Δt + (∇u) u (with the velocity of the
-previous update) are interpolated into cell-wise constants (exact for P1 pressure; the
+∇p, ∇×u and the material acceleration Du/Dt = (u^n - u^{n-1})/Δt + (∇u^n) u^n (over the fluid
+solver's last step) are interpolated into cell-wise constants (exact for P1 pressure; the
 cell-centre value for P2 velocity) once per fluid step, so a particle reads them by its cell; u
 is evaluated at the centre with the element's own basis (``Function.eval``)."""
 
@@ -39,7 +39,6 @@ class FluidFields:
             self.accel = fem.Function(D0)
             self._u_old = fem.Function(solver.V)
             self._inv_dt = fem.Constant(msh, 0.0)
-            self._t_old = None
             du = self._inv_dt * (self.u - self._u_old) + ufl.grad(self.u) * self.u
             self._exprs.append((self.accel, dx.expression(du, D0)))
 
@@ -58,12 +57,11 @@ class FluidFields:
 
     def update(self) -> None:
         s = self.solver
-        if self.accel is not None:  # the time derivative spans the updates (0 at the first)
-            first = self._t_old is None
-            self._u_old.x.array[:] = s.w.x.array[s.V_to_W] if first else self.u.x.array
-            dt = 0.0 if first else s.t - self._t_old
+        if self.accel is not None:  # ∂u/∂t over the solver's last step (its own, checkpointed,
+            # time levels: a restart sees the same Du/Dt); 0 before the first step
+            self._u_old.x.array[:] = s.w_nm1.x.array[s.V_to_W]
+            dt = s._dt_prev or 0.0
             self._inv_dt.value = 1.0 / dt if dt > 0 else 0.0
-            self._t_old = s.t
         self.u.x.array[:] = s.w.x.array[s.V_to_W]
         self.p.x.array[:] = s.w.x.array[s.Q_to_W]
         for f, e in self._exprs:

@@ -6,8 +6,9 @@ bounding-box tree, whose candidates get the same barycentric test (DOLFINx 0.5's
 ``compute_colliding_cells`` misses points within ~1e-6 of a face).  Cells are taken as straight
 simplices: on a curved (second-order) mesh a point within the curvature of a boundary face may be
 reported outside.  Each rank searches its *owned* cells only (for particles, which every rank
-holds alike, only those that no rank found still in their cell), so a point has at most one owner (a point on a face between ranks: both find it; the lower rank keeps it,
-see :meth:`Locator.claim`).
+holds alike, only those that no rank found still in their cell), so a point has at most one
+owner (a point on a face between ranks: both find it; the lower rank keeps it, see
+:meth:`Locator.claim`).
 """
 
 from __future__ import annotations
