@@ -6,7 +6,8 @@ with μ = 0.01 Pa s, four-way, Di Felice drag, cells of 94 particle volumes) at 
 (the surface where 99 % of the centres lie below) against Richardson & Zaki (1954) with Rowe's
 (1987) n(Re_t) and against the drag law's own homogeneous equilibrium; the pressure drop over the
 bed (probes below the distributor and above the bed, less the hydrostatic part) against the
-bed's buoyant weight.
+bed's buoyant weight (with the error of that mean from ten blocks of 0.1 s: the pressure
+swings by several times its mean).
 
     /usr/bin/python3 benchmarks/fluidised_bed.py             # five velocities, ~15 min
     /usr/bin/python3 benchmarks/fluidised_bed.py --quick     # U / u_t = 0.3 only
@@ -93,11 +94,16 @@ def run(ratio: float, u_t: float, out: str) -> dict:
     z = [q[2] for q in sc.fluid.probes.points]
     bed_dp = dp - RHO * G * (z[1] - z[0])
     weight = len(late[-1]["x"]) * _weight() / AREA
+    # the pressure swings by far more than its mean (α_f steps drive it through ∂α/∂t): the
+    # error of the mean from ten blocks of 0.1 s
+    blocks = np.array([b.mean() for b in np.array_split(bed_dp, 10)])
     rz = float(richardson_zaki(ratio, u_t))
     return dict(U_over_ut=ratio, U=U, eps=float(eps.mean()), eps_std=float(eps.std()),
                 eps_core=float(core.mean()), eps_rz=rz, eps_error=float(eps.mean() / rz - 1),
                 eps_drag_law=drag_law_equilibrium(U), dp_over_weight=float(bed_dp.mean() / weight),
-                dp_std_over_weight=float(bed_dp.std() / weight), wall_s=wall)
+                dp_std_over_weight=float(bed_dp.std() / weight),
+                dp_sem_over_weight=float(blocks.std(ddof=1) / math.sqrt(len(blocks)) / weight),
+                wall_s=wall)
 
 
 def plot(rows, u_t: float, path: str) -> None:
@@ -115,11 +121,13 @@ def plot(rows, u_t: float, path: str) -> None:
     ax.set_ylabel("bed voidage ε")
     ax.legend(fontsize=8)
     bx.errorbar(x, [float(q["dp_over_weight"]) for q in rows],
-                yerr=[float(q["dp_std_over_weight"]) for q in rows], fmt="o")
+                yerr=[float(q.get("dp_sem_over_weight") or "nan") for q in rows], fmt="o")
     bx.axhline(1.0, color="k", lw=0.8)
-    bx.axhspan(0.98, 1.02, color="0.9")
+    bx.axhspan(0.98, 1.02, color="0.9", label="±2 %")
+    bx.set_ylim(0.85, 1.1)
+    bx.legend(fontsize=8)
     bx.set_xlabel("U / u_t")
-    bx.set_ylabel("Δp A / buoyant weight (mean, ±1 std over 1 s)")
+    bx.set_ylabel("Δp A / buoyant weight (mean over 1 s, ± its error)")
     fig.suptitle("Liquid-fluidised bed, 3840 spheres, four-way (last second of 3 s)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
