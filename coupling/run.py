@@ -187,7 +187,7 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
     st = solver.stats
     summary.update({"newton_iterations": st.newton_iterations,
                     "linear_iterations": st.linear_iterations, "solves": st.solves,
-                    "jacobian_retries": st.jacobian_retries,
+                    "jacobian_retries": st.jacobian_retries, "step_halvings": st.step_halvings,
                     "wall_solve_s": st.wall_s, "wall_total_s": time.perf_counter() - wall0,
                     "fields": os.path.abspath(fields.filename),
                     "history": os.path.abspath(os.path.join(out, "history.csv"))})

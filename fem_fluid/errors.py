@@ -10,3 +10,8 @@ def require(ok: bool, name: str, value, allowed: str) -> None:
     """Raise :class:`FluidError` ``"<name> = <value>: <allowed>"`` unless ``ok``."""
     if not ok:
         raise FluidError(f"{name} = {value!r}: {allowed}")
+
+
+class SolveDiverged(FluidError):
+    """A flow solve that failed and left the solver at its last good state (so a smaller step
+    may be tried)."""

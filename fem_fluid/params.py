@@ -58,6 +58,8 @@ class SolverOptions:
     of that in 3D, iterative above).
     ``jacobian_lag`` > 1: rebuild the Jacobian and its factorisation only every that many Newton
     iterations, counted across time steps (modified Newton: more, much cheaper iterations).
+    ``max_halvings``: a time step whose flow solve fails is redone as two steps of half the
+    size, nested up to that many times (0: raise at once); counted in ``stats.step_halvings``.
     ``petsc_options`` are set last under the prefix ``vansdem_fluid_`` and override everything.
     """
 
@@ -68,6 +70,7 @@ class SolverOptions:
     max_it: int = 25
     jacobian_lag: int = 1
     direct_max_dofs: int = 200_000
+    max_halvings: int = 3
     petsc_options: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -79,6 +82,8 @@ class SolverOptions:
         require(self.jacobian_lag >= 1, "jacobian_lag", self.jacobian_lag,
                 "must be >= 1 (1 = new Jacobian every Newton iteration)")
         require(self.direct_max_dofs >= 0, "direct_max_dofs", self.direct_max_dofs, "must be >= 0")
+        require(isinstance(self.max_halvings, int) and 0 <= self.max_halvings <= 10,
+                "max_halvings", self.max_halvings, "an integer in 0..10 (0: no retry)")
         for k, v in self.petsc_options.items():
             require(isinstance(k, str) and not k.startswith("-"), "petsc_options key", k,
                     "a PETSc option name without the leading '-' (e.g. 'ksp_type')")

@@ -23,7 +23,7 @@ import ufl.core.expr
 from . import _dolfinx as dx
 from . import vans
 from .boundary import BoundaryConditions, BoundarySpec
-from .errors import FluidError
+from .errors import FluidError, SolveDiverged
 from .no_penetration import KAPPA_ITERATIVE
 from .params import FluidParams
 
@@ -64,6 +64,7 @@ class SolveStats:
     linear_iterations: int = 0
     wall_s: float = 0.0
     jacobian_retries: int = 0  # lagged-Jacobian steps redone with fresh Jacobians
+    step_halvings: int = 0  # failed steps redone as two half steps
     history: list = field(default_factory=list)
 
 
@@ -439,12 +440,26 @@ class FluidSolver:
         return self._solve()
 
     def step(self, dt: float | None = None) -> int:
-        """Advance one time step of ``dt`` (default ``params.dt``); returns Newton iterations."""
+        """Advance one time step of ``dt`` (default ``params.dt``); returns Newton iterations.
+        A step whose flow solve fails is redone as two half steps (``solver.max_halvings``)."""
         if self.params.steady:
             raise FluidError("step() needs a transient solver (params.steady = False)")
         dt = self.params.dt if dt is None else float(dt)
         if not dt > 0:
             raise FluidError(f"dt = {dt}: must be > 0")
+        return self._step_or_halve(dt, self.params.solver.max_halvings)
+
+    def _step_or_halve(self, dt: float, halvings: int) -> int:
+        try:
+            return self._step(dt)
+        except SolveDiverged:
+            if halvings == 0:
+                raise
+            self.stats.step_halvings += 1
+            return (self._step_or_halve(0.5 * dt, halvings - 1)
+                    + self._step_or_halve(0.5 * dt, halvings - 1))
+
+    def _step(self, dt: float) -> int:
         bdf2 = self.params.scheme == "bdf2" and self._steps >= 1
         if bdf2:
             om = dt / self._dt_prev
@@ -479,10 +494,11 @@ class FluidSolver:
                 self.w.x.array[:] = guess
                 its = self._solve()
                 self.stats.jacobian_retries += 1
-        except FluidError:  # leave the last good state, so that a caller can retry (smaller dt)
+        except FluidError as e:  # leave the last good state, so that a smaller dt can be tried
             self.t -= dt
             self.w.x.array[:] = self.w_n.x.array
-            raise
+            self.bc.update(self.t)
+            raise SolveDiverged(str(e)) from e
         finally:
             if fresh:
                 self._set_lag(self.params.solver.jacobian_lag)

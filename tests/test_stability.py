@@ -17,6 +17,7 @@ def march(tm, U, dt, steps, lag=1):
     umax = 0.0
     for _ in range(steps):
         s.step()  # raises FluidError on divergence or NaN
+        assert s.stats.step_halvings == 0  # at the step asked for, not a smaller one
         u = s.velocity().x.array
         umax = max(umax, tm.comm.allreduce(float(np.abs(u).max()), op=dx.MPI.MAX))
     return umax

@@ -172,6 +172,23 @@ def test_channel_skin_friction_matches_dean(comm, re_b, ny, delta_plus):
     assert 30 < r["y_plus"] < 300  # the log layer, where the wall function holds
 
 
+@pytest.mark.parametrize("delta_plus, ny, measured", [(0.5, 24, -0.178), (280.0, 12, +0.055)])
+def test_scalable_wall_function_on_meshes_below_and_above_the_log_layer(comm, delta_plus, ny,
+                                                                        measured):
+    """Hard cases at Re_b 1e5: the wall at δ+ = 0.5 (inside the viscous sublayer; the limiter
+    holds y* at 11.06) and at δ+ = 280 (the top of the log layer): Cf stays finite and within
+    20 % of Dean (a wall function evaluated outside its layer is not exact; measured -17.8 %
+    and +5.5 %), floors touch under 1 % of the cells' worth of dofs (measured 2 and 0 dofs);
+    the result is the measured one to 1 % of Dean (regression)."""
+    channel = _channel()
+    r = channel(comm, 1e5, "k-epsilon", ny, delta_plus=delta_plus)
+    assert r["floored"] < 0.01 * r["cells"] and math.isfinite(r["Cf"])
+    assert abs(r["error"]) < 0.20
+    assert r["error"] == pytest.approx(measured, abs=0.01)
+    if delta_plus < 11.06:
+        assert r["y_plus"] == pytest.approx(11.06)  # the limiter's y*
+
+
 def test_a_turbulent_scene_reports_y_star_and_floors(tmp_path):
     from coupling.run import run_scene
     from coupling.scene import load_scene
@@ -247,3 +264,42 @@ def test_impulsive_start_in_a_coarse_3d_duct_at_re_1e5(comm):
         assert np.all(np.isfinite(f.x.array)) and f.x.array.min() > lo
     assert np.all(np.isfinite(s.w.x.array))
     assert ke.mu_t.x.array.max() < ke.c.viscosity_ratio_max * 1e-6
+    assert s.stats.step_halvings == 0  # at the step asked for
+
+
+@pytest.mark.slow
+def test_a_failed_step_is_redone_as_two_half_steps(comm):
+    """The backward-facing step at level 2 (51k cells) started impulsively with the realizable
+    model: the second step of dt = 5 ms diverges (found by benchmarks/turbulence_bfs.py), the
+    solver redoes it as two steps of 2.5 ms, and that is the state of a run that took those two
+    half steps itself (to round-off: same operations)."""
+    from meshes.generators import load
+
+    _channel()  # puts benchmarks/ on the path
+    import turbulence_bfs as bfs_bench
+
+    tm = load("bfs", comm, level=2)
+    wf = ff.WallFunction(distance=bfs_bench.H / 8)
+    specs = {"inlet": ff.VelocityInlet(velocity=1.0, direction=(1.0, 0.0),
+                                       turbulence_length=0.07 * 16 * bfs_bench.H),
+             "outlet": ff.Outlet(), "top": wf, "step": wf, "upstream_floor": wf, "floor": wf}
+
+    def solver(halvings):
+        params = ff.FluidParams(density=1.0, viscosity=bfs_bench.H / 36000, element="P1-P1",
+                                dt=0.005, scheme="bdf1", turbulence="realizable-k-epsilon",
+                                solver=ff.SolverOptions(max_halvings=halvings))
+        return ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, specs)
+
+    a = solver(0)
+    a.step()
+    with pytest.raises(FluidError, match="DIVERGED"):
+        a.step()
+    b = solver(3)
+    b.step()
+    b.step()
+    assert b.stats.step_halvings == 1 and b.t == pytest.approx(0.01)
+    c = solver(0)
+    for dt in (0.005, 0.0025, 0.0025):
+        c.step(dt)
+    for x, y in ((b.w, c.w), (b.turbulence.k, c.turbulence.k), (b.turbulence.eps, c.turbulence.eps)):
+        assert np.allclose(x.x.array, y.x.array, rtol=0, atol=1e-12 * np.abs(y.x.array).max())
