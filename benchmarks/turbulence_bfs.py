@@ -13,6 +13,7 @@ x_r is where the floor's (slip) velocity changes sign the last time behind the s
 
     python3 benchmarks/turbulence_bfs.py [--quick]
     python3 benchmarks/turbulence_bfs.py --delta-over-h 0.125    # δ = H/8, levels 0-2
+    python3 benchmarks/turbulence_bfs.py [--delta-over-h X] --plot-only
 
 Writes benchmarks/results/turbulence_bfs[_quick][_deltaX].csv and .png.
 """
@@ -20,6 +21,7 @@ Writes benchmarks/results/turbulence_bfs[_quick][_deltaX].csv and .png.
 from __future__ import annotations
 
 import argparse
+import csv
 import os
 import sys
 import time
@@ -91,7 +93,13 @@ def main(argv=None):
                     help="wall-function distance δ/H held at every level (default 0: half the "
                          "local mesh size); adds level 2")
     ap.add_argument("--out", default=RESULTS)
+    ap.add_argument("--plot-only", action="store_true", help="redraw the PNG from the CSV")
     args = ap.parse_args(argv)
+    sfx = ("_quick" if args.quick else "") + (f"_delta{args.delta_over_h:g}" if args.delta_over_h else "")
+    stem = os.path.join(args.out, f"turbulence_bfs{sfx}")
+    if args.plot_only:
+        with open(stem + ".csv") as f:
+            return plot(list(csv.DictReader(f)), stem + ".png", args.delta_over_h)
     comm = dx.MPI.COMM_WORLD
     levels = (0,) if args.quick else ((0, 1, 2) if args.delta_over_h else (0, 1))
     rows = []
@@ -106,23 +114,26 @@ def main(argv=None):
     if comm.rank:
         return
     os.makedirs(args.out, exist_ok=True)
-    sfx = ("_quick" if args.quick else "") + (f"_delta{args.delta_over_h:g}" if args.delta_over_h else "")
-    write_csv(os.path.join(args.out, f"turbulence_bfs{sfx}.csv"), rows)
+    write_csv(stem + ".csv", rows)
+    plot(rows, stem + ".png", args.delta_over_h)
+
+
+def plot(rows, path: str, delta_over_h: float) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for model, mk in (("k-epsilon", "o-"), ("realizable-k-epsilon", "s-")):
         rs = [r for r in rows if r["model"] == model]
-        ax.plot([r["wall_s"] for r in rs], [r["x_r"] for r in rs], mk, label=model)
-    ax.axhspan(6.16, 6.36, color="0.85", label="experiment 6.26 ± 0.10 H")
-    ax.axhspan(5.0, 6.5, color="0.95", label="two-equation models, 5-6.5 H")
+        ax.plot([float(r["wall_s"]) for r in rs], [float(r["x_r"]) for r in rs], mk, label=model)
+    ax.axhspan(5.0, 6.5, color="0.93", label="two-equation models, 5-6.5 H")
+    ax.axhspan(6.16, 6.36, color="0.75", label="experiment 6.26 ± 0.10 H")
     ax.set_xscale("log")
     ax.set_xlabel("wall time (s, 1 rank)")
     ax.set_ylabel("reattachment length x_r / H")
     ax.set_title("Backward-facing step, Re_H = 36,000"
-                 + (f" (δ = {args.delta_over_h:g} H)" if args.delta_over_h else ""))
+                 + (f" (δ = {delta_over_h:g} H)" if delta_over_h else ""))
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(os.path.join(args.out, f"turbulence_bfs{sfx}.png"), dpi=120)
+    fig.savefig(path, dpi=120)
 
 
 if __name__ == "__main__":
