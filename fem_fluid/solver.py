@@ -450,6 +450,7 @@ class FluidSolver:
         return self._step_or_halve(dt, self.params.solver.max_halvings)
 
     def _step_or_halve(self, dt: float, halvings: int) -> int:
+        # a prescribed α_f (coupling) is held over both halves: its ∂α/∂t lands in the first
         try:
             return self._step(dt)
         except SolveDiverged:
