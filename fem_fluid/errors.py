@@ -1,4 +1,5 @@
-"""The one exception type of ``fem_fluid`` (with a subclass for a failed solve that may be retried)."""
+"""The one exception type of ``fem_fluid``, with a subclass for a failed solve that may be
+retried."""
 
 
 class FluidError(Exception):
