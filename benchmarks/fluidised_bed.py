@@ -78,7 +78,8 @@ def run(ratio: float, u_t: float, out: str) -> dict:
         f.write(text.replace(U_SCENE, f"velocity = {U:.6e}"))
     sc = load_scene(path)
     t0 = time.perf_counter()
-    run_scene(sc, output_dir=os.path.join(out, "run"), comm=dx.MPI.COMM_SELF, log=lambda *a, **k: None)
+    run_scene(sc, output_dir=os.path.join(out, "run"), comm=dx.MPI.COMM_SELF,
+              log=lambda *a, **k: None)
     wall = time.perf_counter() - t0
     t_end, dt_out = sc.scene.end_time, sc.scene.output_interval
     frames = sorted(glob.glob(os.path.join(out, "run", "particles", "particles_*.vtk")))
@@ -149,7 +150,8 @@ def main(argv=None):
         with tempfile.TemporaryDirectory() as tmp:
             q = run(ratio, u_t, tmp)
         rows.append(q)
-        print(f"U/u_t {ratio:.2f}: ε {q['eps']:.3f} ± {q['eps_std']:.3f} (core {q['eps_core']:.3f}; "
+        print(f"U/u_t {ratio:.2f}: ε {q['eps']:.3f} ± {q['eps_std']:.3f} "
+              f"(core {q['eps_core']:.3f}; "
               f"Richardson-Zaki {q['eps_rz']:.3f}, {100 * q['eps_error']:+.1f} %; drag law "
               f"{q['eps_drag_law']:.3f}), Δp/W {q['dp_over_weight']:.3f}, {q['wall_s']:.0f} s",
               flush=True)

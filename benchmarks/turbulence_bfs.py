@@ -95,7 +95,8 @@ def main(argv=None):
     ap.add_argument("--out", default=RESULTS)
     ap.add_argument("--plot-only", action="store_true", help="redraw the PNG from the CSV")
     args = ap.parse_args(argv)
-    sfx = ("_quick" if args.quick else "") + (f"_delta{args.delta_over_h:g}" if args.delta_over_h else "")
+    sfx = (("_quick" if args.quick else "")
+           + (f"_delta{args.delta_over_h:g}" if args.delta_over_h else ""))
     stem = os.path.join(args.out, f"turbulence_bfs{sfx}")
     if args.plot_only:
         with open(stem + ".csv") as f:

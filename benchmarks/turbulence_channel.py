@@ -11,7 +11,7 @@ traction between x = 24 and 27 h; the u+ profile at x = 25.5 h is compared with 
 u+ = ln(E y+)/κ over 30 <= y+ <= 0.3 Re_τ.  Runs to a pseudo-steady state: 150 BDF1 steps of
 0.5 h/U (2.5 flow-throughs; 300 steps give the same Cf to 1e-4).
 
-    python3 benchmarks/turbulence_channel.py            # Re_b 1e4, 3e4, 1e5; 3-5 meshes; both models
+    python3 benchmarks/turbulence_channel.py          # Re_b 1e4, 3e4, 1e5; 3-5 meshes; 2 models
     python3 benchmarks/turbulence_channel.py --quick    # the two coarsest meshes, standard k-ε
 
 Writes benchmarks/results/turbulence_channel[_quick][_dplusN].csv and .png, and the finest
@@ -97,7 +97,8 @@ def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float
     re_tau = u_tau * h / nu
     log_region = (y_p >= 30) & (y_p <= 0.3 * re_tau)
     u_log = np.log(wf.E * y_p) / wf.kappa
-    dev = float(np.max(np.abs(u_p[log_region] / u_log[log_region] - 1))) if log_region.any() else np.nan
+    dev = (float(np.max(np.abs(u_p[log_region] / u_log[log_region] - 1)))
+           if log_region.any() else np.nan)
     return dict(model=model, Re_b=re_b, ny=ny, delta=delta, cells=tm.num_cells(), y_plus=y_plus,
                 Cf=cf, Cf_dean=dean(re_b), error=cf / dean(re_b) - 1, Re_tau=re_tau,
                 log_law_dev=dev, log_points=int(log_region.sum()), wall_s=wall,
@@ -132,7 +133,8 @@ def main(argv=None):
     if comm.rank:
         return
     os.makedirs(args.out, exist_ok=True)
-    sfx = ("_quick" if args.quick else "") + ("" if args.delta_plus == 50 else f"_dplus{args.delta_plus:g}")
+    sfx = (("_quick" if args.quick else "")
+           + ("" if args.delta_plus == 50 else f"_dplus{args.delta_plus:g}"))
     write_csv(os.path.join(args.out, f"turbulence_channel{sfx}.csv"), rows,
               columns=[k for k in rows[0] if k != "profile"])
     plot_profiles(rows, models, os.path.join(args.out, f"turbulence_channel{sfx}_uplus"))

@@ -308,8 +308,8 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     rows = recorder.rows
     summary.update({k: v for k, v in rows[-1].items() if k != "t"} if rows else {})
     st = cm.fluid.stats
-    summary.update({"newton_iterations": st.newton_iterations, "jacobian_retries": st.jacobian_retries,
-                    "step_halvings": st.step_halvings})
+    summary.update({"newton_iterations": st.newton_iterations,
+                    "jacobian_retries": st.jacobian_retries, "step_halvings": st.step_halvings})
     summary.update({"steps": n_steps, "end_time": dem.t, "sub_steps": N, "dt_particles": dt_p,
                     "inserted": sum(i.inserted for i in inserters),
                     "insertion_missed": sum(i.missed for i in inserters),

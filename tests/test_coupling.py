@@ -161,7 +161,8 @@ def _terminal_sn(d, mu, rho=1000.0, rho_p=RHO_P):
     def balance(v):
         re = rho * d * v / mu
         cd = 24 / re * (1 + 0.15 * re**0.687)
-        return 0.5 * rho * cd * math.pi * d * d / 4 * v * v - (rho_p - rho) * 9.81 * math.pi * d**3 / 6
+        weight = (rho_p - rho) * 9.81 * math.pi * d**3 / 6
+        return 0.5 * rho * cd * math.pi * d * d / 4 * v * v - weight
     return brentq(balance, 1e-12, 10.0)
 
 

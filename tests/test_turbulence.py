@@ -301,5 +301,6 @@ def test_a_failed_step_is_redone_as_two_half_steps(comm):
     c = solver(0)
     for dt in (0.005, 0.0025, 0.0025):
         c.step(dt)
-    for x, y in ((b.w, c.w), (b.turbulence.k, c.turbulence.k), (b.turbulence.eps, c.turbulence.eps)):
+    kb, kc = b.turbulence, c.turbulence
+    for x, y in ((b.w, c.w), (kb.k, kc.k), (kb.eps, kc.eps)):
         assert np.allclose(x.x.array, y.x.array, rtol=0, atol=1e-12 * np.abs(y.x.array).max())
