@@ -81,30 +81,40 @@ def run(ratio: float, u_t: float, out: str) -> dict:
     run_scene(sc, output_dir=os.path.join(out, "run"), comm=dx.MPI.COMM_SELF,
               log=lambda *a, **k: None)
     wall = time.perf_counter() - t0
+    m = measure(sc, os.path.join(out, "run"))
+    rz = float(richardson_zaki(ratio, u_t))
+    return dict(U_over_ut=ratio, U=U, eps=m["eps"], eps_std=m["eps_std"], eps_core=m["eps_core"],
+                eps_rz=rz, eps_error=m["eps"] / rz - 1, eps_drag_law=drag_law_equilibrium(U),
+                dp_over_weight=m["dp_over_weight"], dp_std_over_weight=m["dp_std_over_weight"],
+                dp_sem_over_weight=m["dp_sem_over_weight"], wall_s=wall)
+
+
+def measure(sc, run_dir: str, window: float = 1.0) -> dict:
+    """Over the last ``window`` s of a run of the bed scene ``sc``: the bed voidage from the
+    bed height (mean, std over the frames), the core voidage, and the pressure drop over the
+    bed less its hydrostatic part, over the buoyant weight (mean, std, error of the mean)."""
     t_end, dt_out = sc.scene.end_time, sc.scene.output_interval
-    frames = sorted(glob.glob(os.path.join(out, "run", "particles", "particles_*.vtk")))
-    late = [read_particles_vtk(f) for k, f in enumerate(frames) if k * dt_out >= t_end - 1.0 - 1e-9]
+    frames = sorted(glob.glob(os.path.join(run_dir, "particles", "particles_*.vtk")))
+    late = [read_particles_vtk(f) for k, f in enumerate(frames)
+            if k * dt_out >= t_end - window - 1e-9]
     floor = sc.particles.planes[0]["point"][2]
     beds = [bed_voidage(p["x"][:, 2], p["radius"], AREA, floor) for p in late]
     eps = np.array([b["eps_mean"] for b in beds])
     core = np.array([b["eps_core"] for b in beds])
-    with open(os.path.join(out, "run", "history.csv")) as f:
+    with open(os.path.join(run_dir, "history.csv")) as f:
         rows = list(csv.DictReader(f))
     t = np.array([float(r["t"]) for r in rows])
-    dp = np.array([float(r["dp"]) for r in rows])[t >= t_end - 1.0]
+    dp = np.array([float(r["dp"]) for r in rows])[t >= t_end - window]
     z = [q[2] for q in sc.fluid.probes.points]
     bed_dp = dp - RHO * G * (z[1] - z[0])
     weight = len(late[-1]["x"]) * _weight() / AREA
     # the pressure swings by far more than its mean (α_f steps drive it through ∂α/∂t): the
-    # error of the mean from ten blocks of 0.1 s
+    # error of the mean from ten blocks
     blocks = np.array([b.mean() for b in np.array_split(bed_dp, 10)])
-    rz = float(richardson_zaki(ratio, u_t))
-    return dict(U_over_ut=ratio, U=U, eps=float(eps.mean()), eps_std=float(eps.std()),
-                eps_core=float(core.mean()), eps_rz=rz, eps_error=float(eps.mean() / rz - 1),
-                eps_drag_law=drag_law_equilibrium(U), dp_over_weight=float(bed_dp.mean() / weight),
+    return dict(frames=len(late), eps=float(eps.mean()), eps_std=float(eps.std()),
+                eps_core=float(core.mean()), dp_over_weight=float(bed_dp.mean() / weight),
                 dp_std_over_weight=float(bed_dp.std() / weight),
-                dp_sem_over_weight=float(blocks.std(ddof=1) / math.sqrt(len(blocks)) / weight),
-                wall_s=wall)
+                dp_sem_over_weight=float(blocks.std(ddof=1) / math.sqrt(len(blocks)) / weight))
 
 
 def plot(rows, u_t: float, path: str) -> None:

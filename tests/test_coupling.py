@@ -309,17 +309,6 @@ def test_fixed_bed_pressure_drop_is_ergun(comm, method, tol):
         assert balance < 1e-10
 
 
-def _richardson_zaki_bed(d, rho_p, rho, mu, U):
-    """u_t of Di Felice's drag at ε = 1, Richardson-Zaki's ε with Rowe's (1987) n(Re_t), and the
-    drag law's own homogeneous equilibrium β(ε) U/ε = ε V (ρ_p - ρ) g (model A)."""
-    w = math.pi / 6 * d**3 * (rho_p - rho) * 9.81
-    u_t = brentq(lambda u: di_felice.beta(d, 1.0, u, rho, mu) * u - w, 1e-9, 10.0)
-    re_t = rho * d * u_t / mu
-    n = (4.7 + 0.41 * re_t**0.75) / (1 + 0.175 * re_t**0.75)
-    eq = brentq(lambda e: di_felice.beta(d, e, U / e, rho, mu) * U / e - e * w, 0.3, 0.999)
-    return u_t, (U / u_t) ** (1 / n), eq
-
-
 @pytest.mark.slow
 def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     """scenes/fluidised_bed.toml (3840 glass spheres of 0.5 mm in a 1 cm column, U = 0.3 u_t,
@@ -327,37 +316,26 @@ def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     Richardson-Zaki's 0.760 (measured 0.764, +0.6 %) and the pressure drop over the bed, less
     the hydrostatic part, within 2 % of its buoyant weight (measured -1.1 %).  Not asserted: the
     core (the middle half of the height) is denser, 0.70 (-8 %), and fluctuates by ±0.03."""
-    import csv
-    import glob
+    import sys
 
-    from coupling.postprocess import bed_voidage, read_particles_vtk
     from coupling.run import run_scene
     from coupling.scene import load_scene
 
-    sc = load_scene(os.path.join(os.path.dirname(os.path.dirname(__file__)), "scenes",
-                                 "fluidised_bed.toml"))
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
+    import fluidised_bed as bench  # the benchmark's Richardson-Zaki and its measurement
+
+    sc = load_scene(bench.SCENE)
     out = tmp_path / "out"
     summary = run_scene(sc, output_dir=str(out), comm=dx.MPI.COMM_WORLD)
     assert summary["cell_to_particle_volume"] > 30
-    d, rho, mu, U, A = 5e-4, 1000.0, 0.01, 5.084e-3, 1e-4
-    u_t, eps_rz, eps_law = _richardson_zaki_bed(d, RHO_P, rho, mu, U)
+    U = 5.084e-3  # the scene's inlet
+    u_t = bench.terminal_velocity()
+    eps_rz = float(bench.richardson_zaki(U / u_t, u_t))
     assert U / u_t == pytest.approx(0.3, rel=1e-3) and eps_rz == pytest.approx(0.760, abs=1e-3)
-    floor = sc.particles.planes[0]["point"][2]
-    frames = sorted(glob.glob(str(out / "particles" / "particles_*.vtk")))
-    t_end, dt_out = sc.scene.end_time, sc.scene.output_interval
-    late = [f for k, f in enumerate(frames) if k * dt_out >= t_end - 1.0 - 1e-9]
-    assert len(late) >= 10
-    beds = [bed_voidage(p["x"][:, 2], p["radius"], A, floor) for p in map(read_particles_vtk, late)]
-    eps = np.mean([b["eps_mean"] for b in beds])
-    assert abs(eps / eps_rz - 1) < 0.05, (eps, eps_rz, eps_law)
-    rows = list(csv.DictReader(open(out / "history.csv")))
-    t = np.array([float(r["t"]) for r in rows])
-    dp = np.array([float(r["dp"]) for r in rows])[t >= t_end - 1.0].mean()
-    z_probes = [q[2] for q in sc.fluid.probes.points]
-    bed = dp - rho * 9.81 * (z_probes[1] - z_probes[0])
-    n_p = len(read_particles_vtk(late[-1])["x"])
-    weight = n_p * math.pi / 6 * d**3 * (RHO_P - rho) * 9.81 / A
-    assert abs(bed / weight - 1) < 0.02, (bed, weight)
+    m = bench.measure(sc, str(out))
+    assert m["frames"] >= 10
+    assert abs(m["eps"] / eps_rz - 1) < 0.05, (m, eps_rz, bench.drag_law_equilibrium(U))
+    assert abs(m["dp_over_weight"] - 1) < 0.02, m
 
 
 @pytest.mark.mpi
