@@ -13,9 +13,10 @@ x_r is where the floor's (slip) velocity changes sign the last time behind the s
 
     python3 benchmarks/turbulence_bfs.py [--quick]
     python3 benchmarks/turbulence_bfs.py --delta-over-h 0.125    # δ = H/8, levels 0-2
-    python3 benchmarks/turbulence_bfs.py [--delta-over-h X] --plot-only
+    python3 benchmarks/turbulence_bfs.py --delta-over-h 0.125 --friction velocity
+    python3 benchmarks/turbulence_bfs.py [--delta-over-h X] [--friction F] --plot-only
 
-Writes benchmarks/results/turbulence_bfs[_quick][_deltaX].csv and .png.
+Writes benchmarks/results/turbulence_bfs[_quick][_deltaX][_velocity].csv and .png.
 """
 
 from __future__ import annotations
@@ -52,12 +53,12 @@ def reattachment(x, ux):
 
 
 def bfs(comm, model: str, level: int, end_time: float = 3.0, dt: float = 0.005,
-        delta_over_h: float = 0.0) -> dict:
+        delta_over_h: float = 0.0, friction: str = "k") -> dict:
     U, re_h = 1.0, 36000.0
     tm = load("bfs", comm, level=level)
     # default: half the far-field mesh size H/2 * 0.5^level
     delta = H * delta_over_h if delta_over_h > 0 else H / 4 * 0.5**level
-    wf = ff.WallFunction(distance=delta)
+    wf = ff.WallFunction(distance=delta, friction=friction)
     specs = {"inlet": ff.VelocityInlet(velocity=U, direction=(1.0, 0.0),
                                        turbulence_length=0.07 * 16 * H),
              "outlet": ff.Outlet(), "top": wf, "step": wf, "upstream_floor": wf, "floor": wf}
@@ -69,7 +70,7 @@ def bfs(comm, model: str, level: int, end_time: float = 3.0, dt: float = 0.005,
         for _ in range(int(round(end_time / dt))):
             s.step()
     except ff.FluidError as e:  # reported in the table, not hidden
-        return dict(model=model, level=level, cells=tm.num_cells(), delta_over_h=delta / H,
+        return dict(model=model, friction=friction, level=level, cells=tm.num_cells(), delta_over_h=delta / H,
                     x_r=float("nan"),
                     error=float("nan"), wall_s=time.perf_counter() - t0,
                     floored=s.turbulence.floored, failed=str(e).split(":")[0])
@@ -81,7 +82,7 @@ def bfs(comm, model: str, level: int, end_time: float = 3.0, dt: float = 0.005,
     us = np.concatenate(comm.allgather(u[fl, 0]))
     order = np.argsort(xs)
     xr = reattachment(xs[order] / H, us[order])
-    return dict(model=model, level=level, cells=tm.num_cells(), delta_over_h=delta / H, x_r=xr,
+    return dict(model=model, friction=friction, level=level, cells=tm.num_cells(), delta_over_h=delta / H, x_r=xr,
                 error=xr / X_R_EXPERIMENT - 1, wall_s=wall, floored=s.turbulence.floored,
                 failed="")
 
@@ -92,21 +93,24 @@ def main(argv=None):
     ap.add_argument("--delta-over-h", type=float, default=0.0,
                     help="wall-function distance δ/H held at every level (default 0: half the "
                          "local mesh size); adds level 2")
+    ap.add_argument("--friction", default="k", choices=("k", "velocity"),
+                    help="where the wall functions take u_τ from (default k)")
     ap.add_argument("--out", default=RESULTS)
     ap.add_argument("--plot-only", action="store_true", help="redraw the PNG from the CSV")
     args = ap.parse_args(argv)
     sfx = (("_quick" if args.quick else "")
-           + (f"_delta{args.delta_over_h:g}" if args.delta_over_h else ""))
+           + (f"_delta{args.delta_over_h:g}" if args.delta_over_h else "")
+           + ("" if args.friction == "k" else f"_{args.friction}"))
     stem = os.path.join(args.out, f"turbulence_bfs{sfx}")
     if args.plot_only:
         with open(stem + ".csv") as f:
-            return plot(list(csv.DictReader(f)), stem + ".png", args.delta_over_h)
+            return plot(list(csv.DictReader(f)), stem + ".png", args.delta_over_h, args.friction)
     comm = dx.MPI.COMM_WORLD
     levels = (0,) if args.quick else ((0, 1, 2) if args.delta_over_h else (0, 1))
     rows = []
     for model in ("k-epsilon", "realizable-k-epsilon"):
         for level in levels:
-            r = bfs(comm, model, level, delta_over_h=args.delta_over_h)
+            r = bfs(comm, model, level, delta_over_h=args.delta_over_h, friction=args.friction)
             rows.append(r)
             if comm.rank == 0:
                 print(f"{model:22s} level {level} ({r['cells']} cells): x_r = {r['x_r']:.2f} H "
@@ -116,10 +120,10 @@ def main(argv=None):
         return
     os.makedirs(args.out, exist_ok=True)
     write_csv(stem + ".csv", rows)
-    plot(rows, stem + ".png", args.delta_over_h)
+    plot(rows, stem + ".png", args.delta_over_h, args.friction)
 
 
-def plot(rows, path: str, delta_over_h: float) -> None:
+def plot(rows, path: str, delta_over_h: float, friction: str = "k") -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for model, mk in (("k-epsilon", "o-"), ("realizable-k-epsilon", "s-")):
@@ -131,7 +135,8 @@ def plot(rows, path: str, delta_over_h: float) -> None:
     ax.set_xlabel("wall time (s, 1 rank)")
     ax.set_ylabel("reattachment length x_r / H")
     ax.set_title("Backward-facing step, Re_H = 36,000"
-                 + (f" (δ = {delta_over_h:g} H)" if delta_over_h else ""))
+                 + (f" (δ = {delta_over_h:g} H)" if delta_over_h else "")
+                 + ("" if friction == "k" else f", u_τ from {friction}"))
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

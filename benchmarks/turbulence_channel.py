@@ -43,8 +43,23 @@ def dean(re_b: float) -> float:
     return 0.073 * re_b**-0.25
 
 
+def wall_layer_flux(u_tau: float, delta: float, nu: float, wf) -> float:
+    """∫_0^δ u dy for the law of the wall: u⁺ = y⁺ below the viscous-log intersection y_l, the
+    log law ln(E y⁺)/κ above it (the wall function's own κ, E)."""
+    y_l = 11.0
+    for _ in range(50):
+        y_l = np.log(wf.E * y_l) / wf.kappa
+    dp = u_tau * delta / nu
+    if dp <= y_l:
+        return nu * dp**2 / 2
+    # ∫ ln(E y)/κ dy = y (ln(E y) - 1)/κ
+    log_part = (dp * (np.log(wf.E * dp) - 1) - y_l * (np.log(wf.E * y_l) - 1)) / wf.kappa
+    return nu * (y_l**2 / 2 + log_part)
+
+
 def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float = 30.0,
-            steps: int = 150, dt: float = 0.5, delta_plus: float | None = 50.0) -> dict:
+            steps: int = 150, dt: float = 0.5, delta_plus: float | None = 50.0,
+            friction: str = "k") -> dict:
     """One developed-channel run.  The computational wall sits at δ from the real one: one cell
     height by default (δ shrinks with the mesh), or, with ``delta_plus``, at the δ whose δ+
     is that number for Dean's friction velocity (δ = δ+ 2h / (Re_b (Cf/2)^½), whatever the
@@ -57,7 +72,7 @@ def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float
     ub = U * (h - delta) / h
     nu = ub * 2 * h / re_b
     tm = box(comm, [0.0, delta], [length, h], [nx, ny])
-    wf = ff.WallFunction(distance=delta)
+    wf = ff.WallFunction(distance=delta, friction=friction)
     specs = {"xmin": ff.VelocityInlet(velocity=U, direction=(1.0, 0.0), turbulence_length=0.28),
              "xmax": ff.Outlet(), "ymin": wf, "ymax": ff.Slip()}
     params = ff.FluidParams(density=1.0, viscosity=nu, element="P1-P1", dt=dt, scheme="bdf1",
@@ -85,6 +100,11 @@ def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float
     tau_w = comm.allreduce(float(tau.sum()), op=dx.MPI.SUM) / n
     y_plus = comm.allreduce(float(ys.sum()), op=dx.MPI.SUM) / n
     cf = tau_w / (0.5 * ub**2)
+    # the same with the flux of the layer the mesh leaves out, 0 < y < δ, on the law of the wall
+    # of the measured u_τ: the bulk velocity of the whole channel
+    ub_full = ub + wall_layer_flux(tau_w**0.5, delta, nu, wf) / h
+    re_full = ub_full * 2 * h / nu
+    cf_full = tau_w / (0.5 * ub_full**2)
     # u+ against y+ on the node column nearest x = 0.85 L, in units of the friction velocity of
     # the wall shear (√(τ_w/ρ): the k-based u_τ of the wall function is not the same)
     u_tau = tau_w**0.5
@@ -99,10 +119,21 @@ def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float
     u_log = np.log(wf.E * y_p) / wf.kappa
     dev = (float(np.max(np.abs(u_p[log_region] / u_log[log_region] - 1)))
            if log_region.any() else np.nan)
-    return dict(model=model, Re_b=re_b, ny=ny, delta=delta, cells=tm.num_cells(), y_plus=y_plus,
-                Cf=cf, Cf_dean=dean(re_b), error=cf / dean(re_b) - 1, Re_tau=re_tau,
+    return dict(model=model, friction=friction, Re_b=re_b, ny=ny, delta=delta, cells=tm.num_cells(), y_plus=y_plus,
+                Cf=cf, Cf_dean=dean(re_b), error=cf / dean(re_b) - 1,
+                Re_b_full=re_full, Cf_full=cf_full, error_full=cf_full / dean(re_full) - 1,
+                Re_tau=re_tau,
                 log_law_dev=dev, log_points=int(log_region.sum()), wall_s=wall,
                 floored=ke.floored, profile=(y_p, u_p))
+
+
+def log_law_cf(re_b: float, kappa: float = 0.41, E: float = 9.8) -> float:
+    """Cf of a channel whose whole half-height follows the log law (no wake, no sublayer):
+    U_b+ = (ln(E Re_τ) - 1)/κ with Re_τ = Re_b / (2 U_b+): what wall-function k-ε can reach."""
+    ub = 20.0
+    for _ in range(100):
+        ub = (np.log(E * re_b / (2 * ub)) - 1) / kappa
+    return 2 / ub**2
 
 
 def main(argv=None):
@@ -111,6 +142,9 @@ def main(argv=None):
     ap.add_argument("--delta-plus", type=float, default=50.0,
                     help="hold the wall distance at this δ+ while refining (default 50; 0: δ = "
                          "one cell height, so δ+ falls with the mesh)")
+    ap.add_argument("--friction", default="velocity,k",
+                    help="wall-function friction velocities to run, comma-separated "
+                         "(default velocity,k)")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     comm = dx.MPI.COMM_WORLD
@@ -119,17 +153,23 @@ def main(argv=None):
     if not args.delta_plus:
         cases = {1e4: (6, 12, 24), 3e4: (6, 12, 24), 1e5: (12, 24, 48)}
     models = ("k-epsilon",) if args.quick else ("k-epsilon", "realizable-k-epsilon")
+    frictions = tuple(args.friction.split(","))
     rows = []
-    for model in models:
-        for re_b, nys in cases.items():
-            for ny in (nys[:2] if args.quick else nys):
-                r = channel(comm, re_b, model, ny, delta_plus=args.delta_plus)
-                rows.append(r)
-                if comm.rank == 0:
-                    print(f"{model:22s} Re_b {re_b:8.0f} ny {ny:3d} y+ {r['y_plus']:6.1f} "
-                          f"Cf {r['Cf']:.5f} (Dean {r['Cf_dean']:.5f}, {100 * r['error']:+.1f} %) "
-                          f"u+ vs log law {100 * r['log_law_dev']:.1f} % {r['wall_s']:.1f} s",
-                          flush=True)
+    for friction in frictions:
+        for model in models:
+            for re_b, nys in cases.items():
+                for ny in (nys[:2] if args.quick else nys):
+                    r = channel(comm, re_b, model, ny, delta_plus=args.delta_plus,
+                                friction=friction)
+                    r["Cf_log_law"] = log_law_cf(r["Re_b_full"])
+                    rows.append(r)
+                    if comm.rank == 0:
+                        print(f"{model:22s} u_τ from {friction:8s} Re_b {re_b:8.0f} ny {ny:3d} "
+                              f"y+ {r['y_plus']:6.1f} Cf {r['Cf_full']:.5f} (whole channel, "
+                              f"Re_b {r['Re_b_full']:.0f}: Dean {100 * r['error_full']:+.1f} %, "
+                              f"log law {100 * (r['Cf_full'] / r['Cf_log_law'] - 1):+.1f} %; "
+                              f"computed section {100 * r['error']:+.1f} %) u+ vs log law "
+                              f"{100 * r['log_law_dev']:.1f} % {r['wall_s']:.1f} s", flush=True)
     if comm.rank:
         return
     os.makedirs(args.out, exist_ok=True)
@@ -137,47 +177,59 @@ def main(argv=None):
            + ("" if args.delta_plus == 50 else f"_dplus{args.delta_plus:g}"))
     write_csv(os.path.join(args.out, f"turbulence_channel{sfx}.csv"), rows,
               columns=[k for k in rows[0] if k != "profile"])
-    plot_profiles(rows, models, os.path.join(args.out, f"turbulence_channel{sfx}_uplus"))
+    plot_profiles(rows, frictions, models, os.path.join(args.out, f"turbulence_channel{sfx}_uplus"))
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    for model, mk in zip(models, "os"):
-        for re_b in cases:
-            rs = [r for r in rows if r["model"] == model and r["Re_b"] == re_b]
-            ax.plot([r["wall_s"] for r in rs], [100 * abs(r["error"]) for r in rs], mk + "-",
-                    label=f"{model}, Re_b = {re_b:.0e}")
-    ax.axhline(5, color="0.5", ls="--", lw=0.8)
-    ax.set_xscale("log")
-    ax.set_xlabel("wall time (s, 1 rank)")
-    ax.set_ylabel("|Cf / Dean - 1| (%)")
-    ax.set_title("Turbulent channel: skin friction against cost"
-                 + (f" (δ+ = {args.delta_plus:g})" if args.delta_plus else " (δ = one cell)"))
-    ax.legend(fontsize=7)
+    fig, axes = plt.subplots(1, len(frictions), figsize=(5.5 * len(frictions), 4.5), sharey=True,
+                             squeeze=False)
+    for ax, friction in zip(axes[0], frictions):
+        for model, mk in zip(models, "os"):
+            for re_b, color in zip(cases, ("C0", "C1", "C2")):
+                rs = [r for r in rows if (r["model"], r["Re_b"], r["friction"])
+                      == (model, re_b, friction)]
+                ax.plot([r["wall_s"] for r in rs], [100 * abs(r["error_full"]) for r in rs],
+                        mk + ("-" if model == "k-epsilon" else "--"), color=color,
+                        label=f"{model}, Re_b = {re_b:.0e}")
+        ax.axhline(5, color="0.5", ls="--", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_xlabel("wall time (s, 1 rank)")
+        ax.set_title(f"u_τ from {friction}"
+                     + (f" (δ+ = {args.delta_plus:g})" if args.delta_plus else " (δ = one cell)"),
+                     fontsize=10)
+    axes[0][0].set_ylabel("|Cf / Dean - 1| (%), whole channel")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("Turbulent channel: skin friction against cost")
     fig.tight_layout()
     fig.savefig(os.path.join(args.out, f"turbulence_channel{sfx}.png"), dpi=120)
 
 
-def plot_profiles(rows, models, stem: str) -> None:
-    """The finest mesh's u+(y+) of each model and Re_b beside the log law and u+ = y+."""
-    finest = [max((r for r in rows if r["model"] == m and r["Re_b"] == re), key=lambda r: r["ny"])
-              for m in models for re in sorted({r["Re_b"] for r in rows})]
-    write_csv(stem + ".csv", [dict(model=r["model"], Re_b=r["Re_b"], ny=r["ny"], y_plus=float(y),
-                                   u_plus=float(u)) for r in finest for y, u in zip(*r["profile"])])
+def plot_profiles(rows, frictions, models, stem: str) -> None:
+    """The finest mesh's u+(y+) of each friction, model and Re_b beside the log law and
+    u+ = y+ (one panel per friction)."""
+    finest = [max((r for r in rows if (r["friction"], r["model"], r["Re_b"]) == (f, m, re)),
+                  key=lambda r: r["ny"])
+              for f in frictions for m in models for re in sorted({r["Re_b"] for r in rows})]
+    write_csv(stem + ".csv", [dict(friction=r["friction"], model=r["model"], Re_b=r["Re_b"],
+                                   ny=r["ny"], y_plus=float(y), u_plus=float(u))
+                              for r in finest for y, u in zip(*r["profile"])])
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig, axes = plt.subplots(1, len(frictions), figsize=(5.5 * len(frictions), 4.5), sharey=True,
+                             squeeze=False)
     wf = ff.WallFunction(distance=1.0)
-    yl = np.geomspace(11.06, 2.5e3)
-    ax.plot(yl, np.log(wf.E * yl) / wf.kappa, "k-", lw=0.8, label="log law ln(E y+)/κ")
-    yv = np.geomspace(1, 11.06)
-    ax.plot(yv, yv, "k:", lw=0.8, label="u+ = y+")
-    for r, mk in zip(finest, "ov^sd<"):
-        y, u = r["profile"]
-        ax.plot(y, u, mk, ms=3, mfc="none", label=f"{r['model']}, Re_b = {r['Re_b']:.0e} "
-                f"(Re_τ {r['Re_tau']:.0f}, {r['ny']} cells)")
-    ax.set_xscale("log")
-    ax.set_xlabel("y+ (from the real wall)")
-    ax.set_ylabel("u+")
-    ax.set_title("Developed channel at x = 25.5 h: velocity in wall units")
-    ax.legend(fontsize=7)
+    for ax, friction in zip(axes[0], frictions):
+        yl = np.geomspace(11.06, 2.5e3)
+        ax.plot(yl, np.log(wf.E * yl) / wf.kappa, "k-", lw=0.8, label="log law ln(E y+)/κ")
+        yv = np.geomspace(1, 11.06)
+        ax.plot(yv, yv, "k:", lw=0.8, label="u+ = y+")
+        for r, mk in zip([r for r in finest if r["friction"] == friction], "ov^sd<"):
+            y, u = r["profile"]
+            ax.plot(y, u, mk, ms=3, mfc="none", label=f"{r['model']}, Re_b = {r['Re_b']:.0e} "
+                    f"(Re_τ {r['Re_tau']:.0f}, {r['ny']} cells)")
+        ax.set_xscale("log")
+        ax.set_xlabel("y+ (from the real wall)")
+        ax.set_title(f"u_τ from {friction}", fontsize=10)
+        ax.legend(fontsize=6)
+    axes[0][0].set_ylabel("u+")
+    fig.suptitle("Developed channel at x = 25.5 h: velocity in wall units")
     fig.tight_layout()
     fig.savefig(stem + ".png", dpi=120)
 

@@ -122,14 +122,40 @@ class WallFunction:
     y* = max(u_τ δ/ν, 11.06) (the scalable limiter: a wall node never sits in the viscous
     sublayer, so fine meshes stay valid).  ``distance`` δ (m) is the distance of the
     computational boundary from the real wall.  As for ``slip``, u·n = 0 is strong on planes
-    normal to an axis and node by node (:mod:`.no_penetration`) on any other wall."""
+    normal to an axis and node by node (:mod:`.no_penetration`) on any other wall.
+
+    ``friction`` says where u_τ comes from: ``"k"`` (Launder & Spalding 1974: C_μ^¼ k^½ of the
+    wall node; keeps a shear stress at separation and reattachment points) or ``"velocity"``
+    (the log law |u| = (u_τ/κ) ln(E y*) solved for u_τ node by node, as OpenFOAM's
+    nutUWallFunction: in attached flow the log law holds with the wall's u_τ up to y/h ≈ 0.2,
+    where k, which follows the local shear stress τ(δ) = τ_w (1 - δ/h) of a channel, does
+    not)."""
 
     distance: float = 1e-3
     kappa: float = 0.41
     E: float = 9.8
+    friction: str = "k"
 
     def __post_init__(self):
         require(self.distance > 0, "distance", self.distance, "must be > 0 (m)")
+        require(self.friction in FRICTION, "friction", self.friction, f"one of {FRICTION}")
+
+    def u_tau_log_law(self, speed, nu: float, iterations: int = 30):
+        """u_τ with |u| = u⁺(u_τ) u_τ, u⁺ as in :meth:`u_plus` (so where y* would fall below
+        the limiter, u_τ = |u|/u⁺(11.06)), by Newton on u_τ ln(E δ u_τ/ν) = κ |u|: convex and
+        increasing above y* = 1/e E, so from a start above the root it falls monotonically."""
+        speed = np.asarray(speed, dtype=float)
+        lam = self.distance / nu
+        u_plus_min = self.u_plus(Y_STAR_MIN / lam, nu)
+        ut = speed / u_plus_min
+        log = ut * lam > Y_STAR_MIN  # y* above the limiter: the log-law root
+        s = speed[log]
+        x = np.maximum(ut[log], s * self.kappa)  # y* >= 11.06 and u⁺ >= 1/κ: above the root
+        for _ in range(iterations):
+            lg = np.log(self.E * lam * x)
+            x = x - (x * lg - self.kappa * s) / (lg + 1.0)
+        ut[log] = x
+        return ut
 
     def u_plus(self, u_tau, nu: float, limit=None, log=None):
         """u⁺ = ln(E y*)/κ with the scalable y* = max(u_τ δ/ν, 11.06): numpy by default, or
@@ -139,7 +165,10 @@ class WallFunction:
         return log(self.E * limit(u_tau * self.distance / nu, Y_STAR_MIN)) / self.kappa
 
 
-Y_STAR_MIN = 11.06  # where the viscous and log laws meet: y* = ln(E y*)/κ for E 9.8, κ 0.41
+# the scalable limiter of Kuzmin, Mierka & Turek 2007 (where the viscous and log laws meet for
+# their constants; for E 9.8, κ 0.41 they meet at 11.53, and u⁺(11.06) = 11.43)
+Y_STAR_MIN = 11.06
+FRICTION = ("k", "velocity")
 
 BoundarySpec = VelocityInlet | NoSlip | Slip | Outlet | WallFunction
 

@@ -247,6 +247,10 @@ class KEpsilon:
         if u_tau is not None:
             self._u_tau_interp = dx.expression(c.c_mu**0.25 * ufl.sqrt(ufl.max_value(self.k, 0.0)),
                                                u_tau.function_space)
+        self._log_walls = [(d, wf) for d, wf, _ in self._walls if wf.friction == "velocity"]
+        if self._log_walls:
+            self._speed = fem.Function(V)
+            self._speed_interp = dx.expression(ufl.sqrt(ufl.dot(u, u)), V)
         self._k = _Linear(a_k, L_k, self.k, bcs_k, "vansdem_k_", msh.comm)
         self._e = _Linear(a_e, L_e, self.eps, bcs_e, "vansdem_eps_", msh.comm)
         self.DG0 = (dx.functionspace(msh, dx.element("DG", msh, 0)) if mu_t is None
@@ -255,8 +259,7 @@ class KEpsilon:
         self._mu_t_interp = dx.expression(self.mu_t_expr, self.DG0)
         self._ever = np.zeros(len(self.k.x.array), dtype=bool)
         self.update_mu_t()
-        if u_tau is not None:
-            u_tau.interpolate(self._u_tau_interp)
+        self._update_u_tau()
 
     @property
     def floored(self) -> int:
@@ -312,9 +315,19 @@ class KEpsilon:
         self.k_n.x.array[:] = self.k.x.array
         self.eps_n.x.array[:] = self.eps.x.array
         self.update_mu_t()
-        if self.u_tau is not None:
-            self.u_tau.interpolate(self._u_tau_interp)
+        self._update_u_tau()
         return its, its_e
+
+    def _update_u_tau(self) -> None:
+        """u_τ of the next flow solve's wall traction: C_μ^¼ k^½, or on walls with
+        ``friction = "velocity"`` the log law's root for the wall node's speed."""
+        if self.u_tau is None:
+            return
+        self.u_tau.interpolate(self._u_tau_interp)
+        if self._log_walls:
+            self._speed.interpolate(self._speed_interp)
+            for dofs, wf in self._log_walls:
+                self.u_tau.x.array[dofs] = wf.u_tau_log_law(self._speed.x.array[dofs], self.nu)
 
     def _floor(self, f, lo) -> None:
         low = f.x.array < lo

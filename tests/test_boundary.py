@@ -242,3 +242,19 @@ def test_inlet_rim_decides_the_inflow_and_the_fluxes_balance(comm, rim):
     q_out = s.flux("xmax", tm.facet_tags, tm.facet_names)
     assert q_in == pytest.approx(0.25 if rim == "inlet" else 0.25 * 0.5625, rel=1e-10)
     assert q_out == pytest.approx(q_in, rel=1e-8)
+
+
+def test_log_law_friction_velocity_solves_the_wall_law_and_its_limiter():
+    """u_τ of ``friction = "velocity"``: |u| = u_τ u⁺(u_τ) to round-off in the log layer
+    (y* from 12 to 2e4), |u|/u⁺(11.06) where y* would fall below the limiter, 0 at rest."""
+    wf = ff.WallFunction(distance=0.05, friction="velocity")
+    nu = 1e-5
+    speed = np.array([0.0, 1e-6, 1e-3, 0.03, 0.1, 1.0, 10.0, 100.0])
+    ut = wf.u_tau_log_law(speed, nu)
+    assert np.allclose(ut * wf.u_plus(ut, nu), speed, rtol=1e-12, atol=0)
+    y_star = ut * wf.distance / nu
+    limited = y_star < 11.06
+    assert limited.tolist() == [True, True, True, False, False, False, False, False]
+    assert np.allclose(ut[limited], speed[limited] / wf.u_plus(11.06 * nu / wf.distance, nu))
+    with pytest.raises(ff.FluidError, match="friction"):
+        ff.WallFunction(friction="U")

@@ -27,14 +27,14 @@ def decay(comm, model, n, nu=0.01, t_end=1.0):
     return k.mean(), e.mean()
 
 
-def _channel():
-    """The developed-channel case of benchmarks/turbulence_channel.py."""
+def _channel(module: bool = False):
+    """The developed-channel case of benchmarks/turbulence_channel.py (or the module)."""
     import sys
 
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
-    from turbulence_channel import channel
+    import turbulence_channel
 
-    return channel
+    return turbulence_channel if module else turbulence_channel.channel
 
 
 def orders(errs):
@@ -161,30 +161,38 @@ def test_realizable_c_mu_is_0_09_like_in_equilibrium_shear():
 
 
 @pytest.mark.parametrize("re_b, ny, delta_plus", [(1e4, 12, 50.0), (3e4, 6, 0), (1e5, 12, 0)])
-def test_channel_skin_friction_matches_dean(comm, re_b, ny, delta_plus):
-    """Developed half channel with wall functions (benchmarks/turbulence_channel.py): Cf within
-    5 % of Dean's 0.073 Re_b^-0.25, at δ+ = 50 on a mesh whose wall cell is below δ (measured
-    +0.1 %), and with δ one cell height on coarse meshes (measured -2.1 % and -0.9 %, y+ 97
-    and 158)."""
-    channel = _channel()
-    r = channel(comm, re_b, "k-epsilon", ny, delta_plus=delta_plus)
-    assert abs(r["error"]) < 0.05 and r["floored"] == 0
+def test_channel_skin_friction_matches_the_log_law_channel_and_dean(comm, re_b, ny, delta_plus):
+    """Developed half channel with wall functions of ``friction = "velocity"``
+    (benchmarks/turbulence_channel.py), Cf of the whole channel (the flux of the layer below δ
+    on the law of the wall counted in the bulk velocity): within 3 % of the Cf of a channel that
+    follows the log law over its whole height (what a log-law wall function can reach; measured
+    -1.3, -1.6, -1.4 %), and within 7 % of Dean's 0.073 Re_b^-0.25, which that log-law channel
+    itself misses by -5.1 % at Re_b 1e4 (measured -6.4, -5.0, -0.3 %): at δ+ = 50 on a mesh whose
+    wall cell is below δ, and with δ one cell height on coarse meshes (y+ 121 and 183)."""
+    tc = _channel(module=True)
+    r = tc.channel(comm, re_b, "k-epsilon", ny, delta_plus=delta_plus, friction="velocity")
+    assert abs(r["Cf_full"] / tc.log_law_cf(r["Re_b_full"]) - 1) < 0.03
+    assert abs(r["error_full"]) < 0.07 and r["floored"] == 0
     assert 30 < r["y_plus"] < 300  # the log layer, where the wall function holds
 
 
-@pytest.mark.parametrize("delta_plus, ny, measured", [(0.5, 24, -0.178), (280.0, 12, +0.055)])
-def test_scalable_wall_function_on_meshes_below_and_above_the_log_layer(comm, delta_plus, ny,
-                                                                        measured):
+@pytest.mark.parametrize("friction, delta_plus, ny, measured",
+                         [("k", 0.5, 24, -0.178), ("k", 280.0, 12, -0.102),
+                          ("velocity", 280.0, 12, +0.006)])
+def test_scalable_wall_function_on_meshes_below_and_above_the_log_layer(comm, friction,
+                                                                        delta_plus, ny, measured):
     """Hard cases at Re_b 1e5: the wall at δ+ = 0.5 (inside the viscous sublayer; the limiter
-    holds y* at 11.06) and at δ+ = 280 (the top of the log layer): Cf stays finite and within
-    20 % of Dean (a wall function evaluated outside its layer is not exact; measured -17.8 %
-    and +5.5 %), floors touch under 1 % of the cells' worth of dofs (measured 2 and 0 dofs);
-    the result is the measured one to 1 % of Dean (regression)."""
+    holds y* at 11.06) and at δ+ = 280 (the top of the log layer): Cf (whole channel) stays
+    finite and within 20 % of Dean (a wall function evaluated outside its layer is not exact;
+    measured -17.8 % and -10.2 % with u_τ from k, +0.6 % with u_τ from the velocity at δ+ = 280),
+    floors touch under 1 % of the cells' worth of dofs (measured 2, 0 and 0 dofs; u_τ from the
+    velocity at δ+ = 0.5 floors 112 and gives +19 %: not a case for it); the result is the
+    measured one to 1 % of Dean (regression)."""
     channel = _channel()
-    r = channel(comm, 1e5, "k-epsilon", ny, delta_plus=delta_plus)
-    assert r["floored"] < 0.01 * r["cells"] and math.isfinite(r["Cf"])
-    assert abs(r["error"]) < 0.20
-    assert r["error"] == pytest.approx(measured, abs=0.01)
+    r = channel(comm, 1e5, "k-epsilon", ny, delta_plus=delta_plus, friction=friction)
+    assert r["floored"] < 0.01 * r["cells"] and math.isfinite(r["Cf_full"])
+    assert abs(r["error_full"]) < 0.20
+    assert r["error_full"] == pytest.approx(measured, abs=0.01)
     if delta_plus < 11.06:
         assert r["y_plus"] == pytest.approx(11.06)  # the limiter's y*
 
@@ -219,28 +227,32 @@ def test_eddy_viscosity_is_capped_where_epsilon_collapses(comm):
 
 @pytest.mark.mpi
 def test_parallel_channel_reproduces_the_serial_one(comm):
-    """The turbulent channel on all ranks gives the serial (rank 0 alone) Cf and y+ to 1e-8:
+    """The turbulent channel on all ranks gives the serial (rank 0 alone) Cf and y+ to 1e-8,
+    with u_τ from k and from the log law of the wall nodes' velocity (ghost nodes included):
     the segregated k-ε steps use direct solves, so only summation order differs."""
     channel = _channel()
-    par = channel(comm, 3e4, "realizable-k-epsilon", 6, steps=60)
-    ser = None
-    if comm.rank == 0:
-        ser = channel(dx.MPI.COMM_SELF, 3e4, "realizable-k-epsilon", 6, steps=60)
-    ser = comm.bcast(ser, root=0)
-    for key in ("Cf", "y_plus"):
-        assert par[key] == pytest.approx(ser[key], rel=1e-8), key
+    for friction in ("k", "velocity"):
+        par = channel(comm, 3e4, "realizable-k-epsilon", 6, steps=60, friction=friction)
+        ser = None
+        if comm.rank == 0:
+            ser = channel(dx.MPI.COMM_SELF, 3e4, "realizable-k-epsilon", 6, steps=60,
+                          friction=friction)
+        ser = comm.bcast(ser, root=0)
+        for key in ("Cf_full", "y_plus"):
+            assert par[key] == pytest.approx(ser[key], rel=1e-8), (friction, key)
 
 
 @pytest.mark.parametrize("model", ["k-epsilon", "realizable-k-epsilon"])
 def test_low_reynolds_case_of_the_study_runs(comm, model):
     """The seed's most viscous oil (μ = 0.15 Pa s: Re ≈ 2.6e3 in the inlets) as a channel at
-    Re_b = 2600: no floors, and Cf near Dean's correlation extrapolated below its 1e4 range
-    (measured -2.3 % standard, +0.1 % realizable; 10 % allowed, the correlation's own
-    uncertainty there)."""
+    Re_b = 2600 with u_τ from the velocity: no floors, and Cf (whole channel) near Dean's
+    correlation extrapolated below its 1e4 range (measured -1.0 % standard, -4.9 % realizable;
+    10 % allowed, the correlation's own uncertainty there; u_τ from k gives -19 % and -18 %)."""
     channel = _channel()
-    r = channel(comm, 2600, model, 4, steps=100, delta_plus=0)  # δ = h/5: δ+ ≈ 19
-    assert r["floored"] == 0 and math.isfinite(r["Cf"])
-    assert abs(r["error"]) < 0.10
+    r = channel(comm, 2600, model, 4, steps=100, delta_plus=0,  # δ = h/5: δ+ ≈ 20
+                friction="velocity")
+    assert r["floored"] == 0 and math.isfinite(r["Cf_full"])
+    assert abs(r["error_full"]) < 0.10
 
 
 @pytest.mark.slow
