@@ -180,6 +180,9 @@ def _read_history(path: str, t_max: float, comm) -> list:
 # per particle crossing a face: measured in scenes/fluidised_bed.toml, 12 (tetrahedra of a 6^3
 # grid) made the bed oscillate and collapse to ε 0.6, 94 expanded it to Richardson-Zaki's voidage
 CELL_TO_PARTICLE_MIN = 30
+# the particle columns of history.csv (set in the coupled loop; 0 in the fluid's spin-up)
+PARTICLE_COLUMNS = ("particles", "vx_mean", "vy_mean", "vz_mean", "v_max", "removed", "impacts",
+                    "momentum_balance")
 
 
 def _cell_to_particle_volume(cell_volume, particles, comm) -> float:
@@ -257,6 +260,9 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
 
         def progress(i, n):
             nonlocal last
+            # the monitors from t = 0 (the seed's Fig. 8 starts there): whether the flow is
+            # stationary when the particles start is read off this part of the history
+            recorder.record(cm.fluid.t).update(dict.fromkeys(PARTICLE_COLUMNS, 0))
             now = time.perf_counter()
             if now - last >= sc.scene.progress_interval or i == n:
                 el = now - wall0
@@ -267,7 +273,7 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         summary["spinup_steps"] = cm.spin_up(progress)
         summary["wall_spinup_s"] = time.perf_counter() - t_spin  # part of wall_coupled_s.fluid
         write(dem.t)
-    last = time.perf_counter()
+    last = loop0 = time.perf_counter()
     for n in range(first, n_steps + 1):
         for ins in inserters:
             ins.insert(dem.particles, dt_f)
@@ -291,9 +297,10 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         now = time.perf_counter()
         if now - last >= sc.scene.progress_interval or n == n_steps:
             el = now - wall0
+            eta = (now - loop0) / (n - first + 1) * (n_steps - n)  # the steps of this loop only
             say(f"[vansdem] step {n}/{n_steps} t = {dem.t:.5g}: {its} Newton its, "
                 f"{row['particles']} particles, mean v_z {row['vz_mean']:.4g} m/s"
-                f" | elapsed {el:.0f} s, ETA {el / (n - first + 1) * (n_steps - n):.0f} s")
+                f" | elapsed {el:.0f} s, ETA {eta:.0f} s")
             sys.stdout.flush()
             last = now
     if not out_every or n_steps % out_every:

@@ -126,7 +126,14 @@ def analyse(run: Run, overlay: Run | None = None) -> dict:
     out["sample_radius_m"] = centres[0, :, 0].tolist()
     out["sample_points"] = {k: v.tolist() for k, v in pts.items()}
     out["rings"] = {k: v.tolist() for k, v in rings.items()}
-    out["monitor_speed_m_s"] = {k: float(h[k][-1]) for k in h if k[0] == "U" and k[1:].isdigit()}
+    monitors = [k for k in h if k[0] == "U" and k[1:].isdigit()]
+    out["monitor_speed_m_s"] = {k: float(h[k][-1]) for k in monitors}
+    # is the flow stationary while the particles run? Each monitor's change over the particle
+    # window relative to its mean there
+    win = h["t"] > run.t_from
+    if win.sum() >= 2:
+        out["monitor_drift_rel"] = {k: float((h[k][win][-1] - h[k][win][0]) / np.mean(h[k][win]))
+                                    for k in monitors}
     return out
 
 
@@ -245,6 +252,8 @@ def markdown(res: dict, files: list[str]) -> str:
             ("particles carried out per second (second half)", res.get("particles_out_per_s")),
             ("fraction of the particles beyond r = 80 mm at the end",
              res.get("particles_beyond_80mm_fraction")),
+            *((f"fluid speed at monitor {k[1:]}: change over the window / its mean there",
+               v) for k, v in res.get("monitor_drift_rel", {}).items()),
             ("contacts on the workpiece", res["workpiece_contacts"]),
             ("contact uniformity CoV (5 x 12 sectors)", res["uniformity_cov"]),
             ("  its Poisson floor sqrt(60/N)", res["uniformity_poisson_floor"])]

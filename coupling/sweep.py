@@ -231,6 +231,12 @@ MIN_OUT = 30  # particles out of the passage in a case before its outflow rate m
 RADIAL = 0.8  # mean |cos| >= 0.8: the tracks run within about 37 degrees of radial on average
 
 
+def _largest_drift(res: dict) -> float:
+    """The monitor whose speed changed most over the particle window, relative (signed)."""
+    d = list(res.get("monitor_drift_rel", {}).values())
+    return max(d, key=abs) if d else float("nan")
+
+
 def _outflow_measured(results) -> bool:
     """Every case let enough particles out of the passage for a rate to mean something."""
     return all(r.get("particles_out_total", 0) >= MIN_OUT for r in results)
@@ -383,7 +389,8 @@ def write_sweep_report(name: str, out: str, cases, results: dict, base: dict) ->
     rows = conclusions(cases, results, base)
     lines = [f"# Sweep {name}", "", "| case | contacts | CoV | CoV overlaid | out per s | "
              "beyond r = 80 mm | radial texture | outlet velocity (m/s) | "
-             "inlets-outlet imbalance (%) | report |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "inlets-outlet imbalance (%) | largest monitor drift (%) | report |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in cases:
         r = results[c.name]
         lines.append(f"| {c.name} | {r['workpiece_contacts']} | {fmt(r['uniformity_cov'])} | "
@@ -393,6 +400,7 @@ def write_sweep_report(name: str, out: str, cases, results: dict, base: dict) ->
                      f"{fmt(r.get('radial_alignment', float('nan')))} | "
                      f"{fmt(r.get('outlet_mean_velocity_m_s', float('nan')))} | "
                      f"{fmt(r.get('flow_balance_rel', {}).get('max', float('nan')) * 100)} | "
+                     f"{fmt(_largest_drift(r) * 100)} | "
                      f"[{c.name}]({c.name}/report/report.md) |")
     lines += ["", "## The seed's conclusions against these runs", "",
               "| the seed (Ji et al. 2017) | vansdem | verdict |", "|---|---|---|"]

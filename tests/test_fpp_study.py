@@ -250,6 +250,10 @@ def test_smoke_device_run_conserves_and_records(smoke_run):
     assert abs(q_in - s["Q_outlet"]) < 2e-3 * q_in
     assert s["impacts"] > 0 and np.isfinite(s["v_max"]) and s["v_max"] < 60.0
     assert s["dispersion"] == "random-walk" and s["dispersion_eddies"] > s["inserted"]
+    # the monitors from the first spin-up step (60 steps of 0.25 ms), without particles there
+    spin = h["t"] < 0.015 + 1e-9
+    assert spin.sum() == 60 and h["t"][0] == pytest.approx(2.5e-4)
+    assert np.all(h["particles"][spin] == 0) and np.all(np.isfinite(h["U0"]))
 
 
 def _area(V, F):
