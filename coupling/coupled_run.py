@@ -180,9 +180,15 @@ def _read_history(path: str, t_max: float, comm) -> list:
 # per particle crossing a face: measured in scenes/fluidised_bed.toml, 12 (tetrahedra of a 6^3
 # grid) made the bed oscillate and collapse to ε 0.6, 94 expanded it to Richardson-Zaki's voidage
 CELL_TO_PARTICLE_MIN = 30
+# The one-cell estimate of coupling.manager.exchange_amplification is pessimistic: the bed of
+# scenes/fluidised_bed.toml (U = 0.3 u_t) runs with its median particle at 1.2 (core α_f 0.69),
+# 1.68 at most, and expands to Richardson-Zaki's voidage with Δp within 1 % of its weight; the
+# same bed at 0.25 U_mf compacts past 1.8 and its pressure swings by ±3000 Pa.  A run warns
+# after this many consecutive fluid steps above this amplification:
+AMPLIFYING_STEPS, AMPLIFICATION_WARN = 100, 1.8
 # the particle columns of history.csv (set in the coupled loop; 0 in the fluid's spin-up)
 PARTICLE_COLUMNS = ("particles", "vx_mean", "vy_mean", "vz_mean", "v_max", "removed", "impacts",
-                    "momentum_balance")
+                    "momentum_balance", "exchange_amplification")
 
 
 def _cell_to_particle_volume(cell_volume, particles, comm) -> float:
@@ -253,6 +259,8 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         man = checkpoint.load(restart, cm, inserters)
         first, frame = man["step"] + 1, man["frame"]
         recorder.rows = _read_history(os.path.join(restart, "history.csv"), man["t"], comm)
+        cm.exchange_amplification = max((r.get("exchange_amplification", 0.0)
+                                         for r in recorder.rows), default=0.0)
         say(f"[vansdem] restarted from {restart} at step {man['step']} (t = {man['t']:.6g})")
     else:
         cm.initialise()
@@ -274,10 +282,20 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         summary["wall_spinup_s"] = time.perf_counter() - t_spin  # part of wall_coupled_s.fluid
         write(dem.t)
     last = loop0 = time.perf_counter()
+    above = 0  # consecutive steps with the exchange amplifying (a dense start may expand)
     for n in range(first, n_steps + 1):
         for ins in inserters:
             ins.insert(dem.particles, dt_f)
         its = cm.step(dt_f)
+        above = above + 1 if cm.last_exchange_amplification > AMPLIFICATION_WARN else 0
+        if above == AMPLIFYING_STEPS:
+            say(f"[vansdem] warning: t = {dem.t:.5g}: for {above} fluid steps the explicit "
+                "fluid-particle exchange has amplified a velocity disturbance by "
+                f"{cm.last_exchange_amplification:.3g} (> {AMPLIFICATION_WARN}) per step at "
+                "the median particle (a dense bed whose particles relax within a step; "
+                "coupling.manager.exchange_amplification): the pressure and the bed oscillate; "
+                "use a fluid.dt below the particles' relaxation time "
+                "(history.csv: exchange_amplification)")
         ps = dem.particles
         alive = ps.alive[: ps.n]
         v = ps.v[: ps.n][alive]
@@ -288,7 +306,8 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
                     "vz_mean": float(v[:, 2].mean()) if len(v) else 0.0,
                     "v_max": float(np.linalg.norm(v, axis=1).max()) if len(v) else 0.0,
                     "removed": dem.removed, "impacts": dem.n_records,
-                    "momentum_balance": cm.momentum_balance()})
+                    "momentum_balance": cm.momentum_balance(),
+                    "exchange_amplification": cm.last_exchange_amplification})
         if out_every and n % out_every == 0:
             write(dem.t)
         if ck_every and n % ck_every == 0:

@@ -43,6 +43,25 @@ def _req(ok, key, value, allowed):
         raise CouplingError(f"{key} = {value!r}: {allowed}")
 
 
+def exchange_amplification(dt_f: float, beta, mass, alpha, pressure_force: bool):
+    """How much one fluid step amplifies a particle velocity disturbance in a dense cell
+    (> 1: the exchange oscillates from step to step and grows).
+
+    The particles relax within the step towards the fluid velocity of the last flow solve,
+    by f = 1 - exp(-dt_f β/m); that velocity follows the particles through continuity,
+    α u + (1 - α) v = J, so u falls by (1 - α)/α for every unit v rose, and with the
+    pressure-gradient force the drag's pressure gradient β n (v - J)/α² pushes once more:
+    v' = (1 - f) v + f (c - G v), G = (1 - α)/α (1 + 1/α) (without that force G =
+    (1 - α)/α).  The amplification is |1 - f (1 + G)|: for f -> 1 it exceeds 1 below
+    α_f = 1/√2 (0.5 without the pressure-gradient force).  A one-dimensional, one-cell estimate
+    of the explicit fluid-particle coupling (vansdem's own analysis, not from a paper)."""
+    alpha = np.clip(np.asarray(alpha, float), 1e-6, 1.0)
+    with np.errstate(over="ignore", divide="ignore"):
+        f = -np.expm1(-dt_f * np.asarray(beta, float) / np.asarray(mass, float))
+    g = (1 - alpha) / alpha * ((1 + 1 / alpha) if pressure_force else 1.0)
+    return np.abs(1 - f * (1 + g))
+
+
 @dataclass(frozen=True)
 class CouplingConfig:
     """``[coupling]`` of a scene.  ``sub_steps``: DEM steps per fluid step (0: as few as the DEM
@@ -193,6 +212,8 @@ class CouplingManager:
         self.last_force_sum = np.zeros(3)
         self.last_source_integral = np.zeros(3)
         self.last_relaxation = 0.0
+        self.last_exchange_amplification = 0.0  # see exchange_amplification
+        self._pressure_force = "pressure-gradient" in config.forces
         self._located = False
 
     # --- particles -> cells -----------------------------------------------------------------------
@@ -357,6 +378,15 @@ class CouplingManager:
             self.outside += int(np.count_nonzero(out & ps.alive[:n]))
         t2 = time.perf_counter()
         T.forces += t2 - t1
+
+        if self.two_way and n and not self.config.frozen_particles:
+            amp = exchange_amplification(dt_f, beta, ps.mass[:n] + added, eps,
+                                         self._pressure_force)
+            # the median particle's: a bed oscillates as a whole, and its densest cells (single
+            # tetrahedra at α_f 0.55 in a bed at 0.76) do not set it off (measured in
+            # scenes/fluidised_bed.toml: median 0.7, largest 2-3, and a stable bed)
+            live = ps.alive[:n] & inside  # the fields, so amp, are the same on every rank
+            self.last_exchange_amplification = float(np.median(amp[live])) if live.any() else 0.0
 
         N, dt_p = self.sub_steps(dt_f)
         gid_before = ps.gid[:n].copy()

@@ -1,6 +1,7 @@
 """CFD-DEM coupling: drag laws in their limits, a settling sphere (one- and two-way), a fixed bed
 against Ergun, the momentum balance of the source term, and the parallel run."""
 
+import csv
 import math
 import os
 
@@ -11,6 +12,7 @@ from scipy.optimize import brentq
 from coupling.errors import CouplingError
 from coupling.forces import beetstra, di_felice, gidaspow, rong, schiller_naumann
 from coupling.locate import Locator
+from coupling.coupled_run import AMPLIFICATION_WARN, AMPLIFYING_STEPS
 from coupling.manager import CouplingConfig, CouplingManager
 from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet
 from fem_fluid import _dolfinx as dx
@@ -336,6 +338,54 @@ def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     assert m["frames"] >= 10
     assert abs(m["eps"] / eps_rz - 1) < 0.05, (m, eps_rz, bench.drag_law_equilibrium(U))
     assert abs(m["dp_over_weight"] - 1) < 0.02, m
+    # the run does not warn of an amplifying exchange: the one-cell estimate at the median
+    # particle never stays above the warning level for AMPLIFYING_STEPS (measured: 1.2 over the
+    # last 1.5 s, in the core at α_f 0.69; 1.68 at most, never above 1.8)
+    with open(out / "history.csv") as f:
+        amp = np.array([float(r["exchange_amplification"]) for r in csv.DictReader(f)])
+    streak = longest = 0
+    for above in amp > AMPLIFICATION_WARN:
+        streak = streak + 1 if above else 0
+        longest = max(longest, streak)
+    assert longest < AMPLIFYING_STEPS
+
+
+def test_exchange_amplification_limits_of_the_explicit_coupling():
+    """|1 - f (1 + G)|: for particles that relax within the step (f = 1) the bed amplifies
+    below α_f = 1/√2 with the pressure-gradient force and below 1/2 without; a step far below
+    the relaxation time (f -> 0) leaves a disturbance as it is (1), never amplified."""
+    from coupling.manager import exchange_amplification
+
+    a = np.array([0.5, 1 / math.sqrt(2), 0.76, 1.0])
+    stiff = exchange_amplification(1.0, np.full(4, 1e9), np.ones(4), a, True)
+    assert stiff == pytest.approx([3.0, 1.0, (1 - 0.76) / 0.76 ** 2 * 1.76, 0.0])
+    loose = exchange_amplification(1.0, np.full(4, 1e9), np.ones(4), a, False)
+    assert loose == pytest.approx([1.0, math.sqrt(2) - 1, 0.24 / 0.76, 0.0])
+    slow = exchange_amplification(1e-3, np.ones(4), np.ones(4), a, True)  # f = 1e-3
+    assert np.all(slow < 1.0) and np.all(slow > 0.99)
+
+
+@pytest.mark.slow
+def test_a_dense_bed_whose_exchange_amplifies_is_warned_about(tmp_path):
+    """The bed of scenes/fluidised_bed.toml at U = 0.25 U_mf (Wen-Yu; 5.6e-5 m/s) settles from
+    its lattice towards a packed bed; the drag relaxes its particles within the 2 ms step and
+    the explicit exchange amplifies (median particle 1.1 after 0.15 s, 1.7 after 0.3 s, 3.5
+    at 1 s; the pressure below the bed swings by ±1300 Pa at 0.6 s, ±3000 Pa at 1 s): the run
+    warns once the median has stayed above 1.8 for 100 steps (measured: at t = 0.626 s)."""
+    from coupling.run import run_scene
+    from coupling.scene import load_scene
+
+    src = os.path.join(os.path.dirname(os.path.dirname(__file__)), "scenes", "fluidised_bed.toml")
+    text = open(src).read()
+    assert "velocity = 5.084e-3" in text and "end_time = 3.0" in text
+    path = tmp_path / "bed.toml"
+    path.write_text(text.replace("velocity = 5.084e-3", "velocity = 5.566e-5")
+                    .replace("end_time = 3.0", "end_time = 0.8"))
+    said = []
+    run_scene(load_scene(str(path)), output_dir=str(tmp_path / "out"), comm=dx.MPI.COMM_WORLD,
+              log=said.append)
+    warned = [m for m in said if "fluid-particle exchange has amplified" in m]
+    assert len(warned) == 1 and "for 100 fluid steps" in warned[0]
 
 
 @pytest.mark.mpi
