@@ -231,10 +231,12 @@ MIN_OUT = 30  # particles out of the passage in a case before its outflow rate m
 RADIAL = 0.8  # mean |cos| >= 0.8: the tracks run within about 37 degrees of radial on average
 
 
-def _largest_drift(res: dict) -> float:
-    """The monitor whose speed changed most over the particle window, relative (signed)."""
-    d = list(res.get("monitor_drift_rel", {}).values())
-    return max(d, key=abs) if d else float("nan")
+def _drifts(res: dict) -> str:
+    """How much the fluid speed changed over the particle window at the passage monitor (U0)
+    and at r = 20 mm (U2), in % of their means (the axis monitor, U1, sits in the slow vortex
+    core: its relative change says little)."""
+    d = res.get("monitor_drift_rel", {})
+    return " / ".join(fmt(100 * d[k]) if k in d else "n/a" for k in ("U0", "U2"))
 
 
 def _outflow_measured(results) -> bool:
@@ -389,7 +391,8 @@ def write_sweep_report(name: str, out: str, cases, results: dict, base: dict) ->
     rows = conclusions(cases, results, base)
     lines = [f"# Sweep {name}", "", "| case | contacts | CoV | CoV overlaid | out per s | "
              "beyond r = 80 mm | radial texture | outlet velocity (m/s) | "
-             "inlets-outlet imbalance (%) | largest monitor drift (%) | report |",
+             "inlets-outlet imbalance (%) | flow drift in the window, passage / r = 20 mm (%) | "
+             "report |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in cases:
         r = results[c.name]
@@ -400,7 +403,7 @@ def write_sweep_report(name: str, out: str, cases, results: dict, base: dict) ->
                      f"{fmt(r.get('radial_alignment', float('nan')))} | "
                      f"{fmt(r.get('outlet_mean_velocity_m_s', float('nan')))} | "
                      f"{fmt(r.get('flow_balance_rel', {}).get('max', float('nan')) * 100)} | "
-                     f"{fmt(_largest_drift(r) * 100)} | "
+                     f"{_drifts(r)} | "
                      f"[{c.name}]({c.name}/report/report.md) |")
     lines += ["", "## The seed's conclusions against these runs", "",
               "| the seed (Ji et al. 2017) | vansdem | verdict |", "|---|---|---|"]
