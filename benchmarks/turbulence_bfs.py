@@ -70,8 +70,8 @@ def bfs(comm, model: str, level: int, end_time: float = 3.0, dt: float = 0.005,
         for _ in range(int(round(end_time / dt))):
             s.step()
     except ff.FluidError as e:  # reported in the table, not hidden
-        return dict(model=model, friction=friction, level=level, cells=tm.num_cells(), delta_over_h=delta / H,
-                    x_r=float("nan"),
+        return dict(model=model, friction=friction, level=level, cells=tm.num_cells(),
+                    delta_over_h=delta / H, x_r=float("nan"),
                     error=float("nan"), wall_s=time.perf_counter() - t0,
                     floored=s.turbulence.floored, failed=str(e).split(":")[0])
     wall = time.perf_counter() - t0
@@ -82,8 +82,8 @@ def bfs(comm, model: str, level: int, end_time: float = 3.0, dt: float = 0.005,
     us = np.concatenate(comm.allgather(u[fl, 0]))
     order = np.argsort(xs)
     xr = reattachment(xs[order] / H, us[order])
-    return dict(model=model, friction=friction, level=level, cells=tm.num_cells(), delta_over_h=delta / H, x_r=xr,
-                error=xr / X_R_EXPERIMENT - 1, wall_s=wall, floored=s.turbulence.floored,
+    return dict(model=model, friction=friction, level=level, cells=tm.num_cells(),
+                delta_over_h=delta / H, x_r=xr, error=xr / X_R_EXPERIMENT - 1, wall_s=wall, floored=s.turbulence.floored,
                 failed="")
 
 

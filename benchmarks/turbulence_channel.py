@@ -6,8 +6,12 @@ outlet at x = 30 h (60 h: Cf 0.8 % lower at Re_b 3e4).  The mesh starts at the l
 δ from the real wall y = 0, as the weak wall-function formulation assumes (Kuzmin, Mierka &
 Turek 2007); δ is held at δ+ = 50 for Dean's friction velocity while the mesh is refined
 (``--delta-plus 0``: δ = one cell height, so δ+ falls with the mesh, the older convention).
-Re_b and Cf use the bulk velocity of the computed section.  Cf is read off the wall-function
-traction between x = 24 and 27 h; the u+ profile at x = 25.5 h is compared with the log law
+Re_b and Cf use the bulk velocity of the whole channel: the computed section's flux plus that
+of the layer 0 < y < δ on the law of the wall (``Re_b_full``, ``Cf_full``, ``error_full``;
+``error`` is the older measure, the section's flux over the full height), beside the Cf of a
+channel that follows the log law over its whole height; the wall functions take u_τ from the
+velocity and from k (``--friction``).  Cf is read off the wall-function traction between
+x = 24 and 27 h; the u+ profile at x = 25.5 h is compared with the log law
 u+ = ln(E y+)/κ over 30 <= y+ <= 0.3 Re_τ.  Runs to a pseudo-steady state: 150 BDF1 steps of
 0.5 h/U (2.5 flow-throughs; 300 steps give the same Cf to 1e-4).
 
@@ -119,7 +123,8 @@ def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float
     u_log = np.log(wf.E * y_p) / wf.kappa
     dev = (float(np.max(np.abs(u_p[log_region] / u_log[log_region] - 1)))
            if log_region.any() else np.nan)
-    return dict(model=model, friction=friction, Re_b=re_b, ny=ny, delta=delta, cells=tm.num_cells(), y_plus=y_plus,
+    return dict(model=model, friction=friction, Re_b=re_b, ny=ny, delta=delta,
+                cells=tm.num_cells(), y_plus=y_plus,
                 Cf=cf, Cf_dean=dean(re_b), error=cf / dean(re_b) - 1,
                 Re_b_full=re_full, Cf_full=cf_full, error_full=cf_full / dean(re_full) - 1,
                 Re_tau=re_tau,

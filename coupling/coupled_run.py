@@ -259,8 +259,6 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         man = checkpoint.load(restart, cm, inserters)
         first, frame = man["step"] + 1, man["frame"]
         recorder.rows = _read_history(os.path.join(restart, "history.csv"), man["t"], comm)
-        cm.exchange_amplification = max((r.get("exchange_amplification", 0.0)
-                                         for r in recorder.rows), default=0.0)
         say(f"[vansdem] restarted from {restart} at step {man['step']} (t = {man['t']:.6g})")
     else:
         cm.initialise()

@@ -142,8 +142,8 @@ class WallFunction:
 
     def u_tau_log_law(self, speed, nu: float, iterations: int = 30):
         """u_τ with |u| = u⁺(u_τ) u_τ, u⁺ as in :meth:`u_plus` (so where y* would fall below
-        the limiter, u_τ = |u|/u⁺(11.06)), by Newton on u_τ ln(E δ u_τ/ν) = κ |u|: convex and
-        increasing above y* = 1/e E, so from a start above the root it falls monotonically."""
+        the limiter, u_τ = |u|/u⁺(11.06)), by Newton on u_τ ln(E δ u_τ/ν) = κ |u|: convex, and
+        increasing where E y* > 1/e, so from a start above the root it falls monotonically."""
         speed = np.asarray(speed, dtype=float)
         lam = self.distance / nu
         u_plus_min = self.u_plus(Y_STAR_MIN / lam, nu)
