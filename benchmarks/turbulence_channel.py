@@ -127,7 +127,7 @@ def channel(comm, re_b: float, model: str, ny: int, nx: int = 120, length: float
                 cells=tm.num_cells(), y_plus=y_plus,
                 Cf=cf, Cf_dean=dean(re_b), error=cf / dean(re_b) - 1,
                 Re_b_full=re_full, Cf_full=cf_full, error_full=cf_full / dean(re_full) - 1,
-                Re_tau=re_tau,
+                Re_tau=re_tau, Cf_log_law=log_law_cf(re_full, wf.kappa, wf.E),
                 log_law_dev=dev, log_points=int(log_region.sum()), wall_s=wall,
                 floored=ke.floored, profile=(y_p, u_p))
 
@@ -166,7 +166,6 @@ def main(argv=None):
                 for ny in (nys[:2] if args.quick else nys):
                     r = channel(comm, re_b, model, ny, delta_plus=args.delta_plus,
                                 friction=friction)
-                    r["Cf_log_law"] = log_law_cf(r["Re_b_full"])
                     rows.append(r)
                     if comm.rank == 0:
                         print(f"{model:22s} u_τ from {friction:8s} Re_b {re_b:8.0f} ny {ny:3d} "

@@ -1,7 +1,6 @@
 """CFD-DEM coupling: drag laws in their limits, a settling sphere (one- and two-way), a fixed bed
 against Ergun, the momentum balance of the source term, and the parallel run."""
 
-import csv
 import math
 import os
 
@@ -12,7 +11,6 @@ from scipy.optimize import brentq
 from coupling.errors import CouplingError
 from coupling.forces import beetstra, di_felice, gidaspow, rong, schiller_naumann
 from coupling.locate import Locator
-from coupling.coupled_run import AMPLIFICATION_WARN, AMPLIFYING_STEPS
 from coupling.manager import CouplingConfig, CouplingManager
 from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet
 from fem_fluid import _dolfinx as dx
@@ -311,6 +309,9 @@ def test_fixed_bed_pressure_drop_is_ergun(comm, method, tol):
         assert balance < 1e-10
 
 
+AMPLIFYING = "fluid-particle exchange has amplified"  # the run's warning (coupled_run.py)
+
+
 @pytest.mark.slow
 def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     """scenes/fluidised_bed.toml (3840 glass spheres of 0.5 mm in a 1 cm column, U = 0.3 u_t,
@@ -328,7 +329,8 @@ def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
 
     sc = load_scene(bench.SCENE)
     out = tmp_path / "out"
-    summary = run_scene(sc, output_dir=str(out), comm=dx.MPI.COMM_WORLD)
+    said = []
+    summary = run_scene(sc, output_dir=str(out), comm=dx.MPI.COMM_WORLD, log=said.append)
     assert summary["cell_to_particle_volume"] > 30
     U = 5.084e-3  # the scene's inlet
     u_t = bench.terminal_velocity()
@@ -339,15 +341,9 @@ def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     assert abs(m["eps"] / eps_rz - 1) < 0.05, (m, eps_rz, bench.drag_law_equilibrium(U))
     assert abs(m["dp_over_weight"] - 1) < 0.02, m
     # the run does not warn of an amplifying exchange: the one-cell estimate at the median
-    # particle never stays above the warning level for AMPLIFYING_STEPS (measured: 1.2 over the
-    # last 1.5 s, in the core at α_f 0.69; 1.68 at most, never above 1.8)
-    with open(out / "history.csv") as f:
-        amp = np.array([float(r["exchange_amplification"]) for r in csv.DictReader(f)])
-    streak = longest = 0
-    for above in amp > AMPLIFICATION_WARN:
-        streak = streak + 1 if above else 0
-        longest = max(longest, streak)
-    assert longest < AMPLIFYING_STEPS
+    # particle never stays above the warning level (measured: 1.2 over the last 1.5 s, in the
+    # core at α_f 0.69; 1.68 at most, never above 1.8)
+    assert not [m for m in said if AMPLIFYING in m]
 
 
 def test_exchange_amplification_limits_of_the_explicit_coupling():
@@ -384,7 +380,7 @@ def test_a_dense_bed_whose_exchange_amplifies_is_warned_about(tmp_path):
     said = []
     run_scene(load_scene(str(path)), output_dir=str(tmp_path / "out"), comm=dx.MPI.COMM_WORLD,
               log=said.append)
-    warned = [m for m in said if "fluid-particle exchange has amplified" in m]
+    warned = [m for m in said if AMPLIFYING in m]
     assert len(warned) == 1 and "for 100 fluid steps" in warned[0]
 
 

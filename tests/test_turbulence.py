@@ -27,14 +27,14 @@ def decay(comm, model, n, nu=0.01, t_end=1.0):
     return k.mean(), e.mean()
 
 
-def _channel(module: bool = False):
-    """The developed-channel case of benchmarks/turbulence_channel.py (or the module)."""
+def _channel():
+    """The developed-channel case of benchmarks/turbulence_channel.py."""
     import sys
 
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
-    import turbulence_channel
+    from turbulence_channel import channel
 
-    return turbulence_channel if module else turbulence_channel.channel
+    return channel
 
 
 def orders(errs):
@@ -169,9 +169,9 @@ def test_channel_skin_friction_matches_the_log_law_channel_and_dean(comm, re_b, 
     -1.3, -1.6, -1.4 %), and within 7 % of Dean's 0.073 Re_b^-0.25, which that log-law channel
     itself misses by -5.1 % at Re_b 1e4 (measured -6.4, -5.0, -0.3 %): at δ+ = 50 on a mesh whose
     wall cell is below δ, and with δ one cell height on coarse meshes (y+ 121 and 183)."""
-    tc = _channel(module=True)
-    r = tc.channel(comm, re_b, "k-epsilon", ny, delta_plus=delta_plus, friction="velocity")
-    assert abs(r["Cf_full"] / tc.log_law_cf(r["Re_b_full"]) - 1) < 0.03
+    channel = _channel()
+    r = channel(comm, re_b, "k-epsilon", ny, delta_plus=delta_plus, friction="velocity")
+    assert abs(r["Cf_full"] / r["Cf_log_law"] - 1) < 0.03
     assert abs(r["error_full"]) < 0.07 and r["floored"] == 0
     assert 30 < r["y_plus"] < 300  # the log layer, where the wall function holds
 
