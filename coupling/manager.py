@@ -461,8 +461,9 @@ class CouplingManager:
             t5 = time.perf_counter()
             T.void_fraction += t5 - t4
             u_drag = u
-            if respond:  # the fluid velocity the particles saw at their new velocity
-                u_drag = u - ((1 - eps) / eps)[:, None] * (ps.v[:m] - v_before)
+            if respond:  # the fluid velocity the particles saw at their new velocity:
+                # continuity's -δu/δv = (1 - α)/α = gain without the pressure force, less 1
+                u_drag = u - (continuity_gain(eps, False) - 1)[:, None] * (ps.v[:m] - v_before)
             f_p = to_fluid + beta[:, None] * (u_drag - ps.v[:m])  # the fluid's force on each
             self.last_force_sum = f_p[ps.alive[:m]].sum(axis=0)
             if self.implicit:  # the fluid's implicit drag knows its own u, not the eddies'

@@ -313,6 +313,15 @@ def test_fixed_bed_pressure_drop_is_ergun(comm, method, tol):
 AMPLIFYING = "fluid-particle exchange has amplified"  # the run's warning (coupled_run.py)
 
 
+def _bed_benchmark():
+    """benchmarks/fluidised_bed.py: the bed scene's edits, Richardson-Zaki, the measurement."""
+    import importlib
+    import sys
+
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
+    return importlib.import_module("fluidised_bed")
+
+
 @pytest.mark.slow
 def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     """scenes/fluidised_bed.toml (3840 glass spheres of 0.5 mm in a 1 cm column, U = 0.3 u_t,
@@ -321,14 +330,10 @@ def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     exchange 0.764) and the pressure drop over the bed, less the hydrostatic part, within 2 % of
     its buoyant weight (measured +1.4 %; held -1.1 %).  Not asserted: the core (the middle half
     of the height) is denser, 0.69 (-9 %)."""
-    import sys
-
     from coupling.run import run_scene
     from coupling.scene import load_scene
 
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
-    import fluidised_bed as bench  # the benchmark's Richardson-Zaki and its measurement
-
+    bench = _bed_benchmark()
     sc = load_scene(bench.SCENE)
     out = tmp_path / "out"
     said = []
@@ -374,14 +379,8 @@ def _dense_bed(tmp_path, end_time, exchange):
     from coupling.run import run_scene
     from coupling.scene import load_scene
 
-    src = os.path.join(os.path.dirname(os.path.dirname(__file__)), "scenes", "fluidised_bed.toml")
-    text = open(src).read()
-    edits = [("velocity = 5.084e-3", "velocity = 5.566e-5"),
-             ("end_time = 3.0", f"end_time = {end_time}"),
-             ('exchange = "continuity"', f'exchange = "{exchange}"')]
-    for old, new in edits:
-        assert old in text
-        text = text.replace(old, new)
+    text = _bed_benchmark()._scene_text(5.566e-5, exchange,
+                                        [("end_time = 3.0", f"end_time = {end_time}")])
     path = tmp_path / "bed.toml"
     path.write_text(text)
     said = []
@@ -414,7 +413,8 @@ def test_the_continuity_exchange_lets_a_dense_bed_settle_calmly(tmp_path):
     said, h = _dense_bed(tmp_path, 1.5, "continuity")
     assert not [m for m in said if AMPLIFYING in m]
     assert h["exchange_amplification"].max() < 1.0
-    weight = 3840 * math.pi / 6 * 5e-4**3 * 1500 * 9.81 / 1e-4  # 37 Pa
+    bench = _bed_benchmark()
+    weight = 3840 * bench._weight() / bench.AREA  # 37 Pa
     bed = (h["dp"] - 1000 * 9.81 * 0.023) / weight  # probes 23 mm apart
     assert bed.min() > -1.5 and bed.max() < 2.5, (bed.min(), bed.max())
     assert abs(h["vz_mean"][-1]) < 1e-4 < abs(h["vz_mean"][h["t"] < 0.6]).max()
