@@ -111,7 +111,7 @@ def drag_law_umf(eps: float) -> float:
 TALL = ("upper = [0.01, 0.01, 0.0111333333]", "upper = [0.01, 0.01, 0.0267333333]")
 FORCES = 'forces = ["drag:di-felice", "pressure-gradient"]'
 PROBES_SCENE = "points = [[0.005, 0.005, 0.002], [0.005, 0.005, 0.025]]"
-CORE = (0.0066666667, 0.0133333333)  # the packed bed reaches about 17 mm
+CORE = (0.0066666667, 0.0133333333)  # the packed bed reaches z = 16 mm
 PROBES_CORE = ("points = [[0.005, 0.005, 0.002], [0.005, 0.005, 0.025], "
                f"[0.005, 0.005, {CORE[0]}], [0.005, 0.005, {CORE[1]}]]")
 PACK_TIME, FIXED_TIME, WINDOW = 0.4, 1.5, 0.5  # s
