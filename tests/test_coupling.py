@@ -318,7 +318,9 @@ def _bed_benchmark():
     import importlib
     import sys
 
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
+    here = os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks")
+    if here not in sys.path:
+        sys.path.insert(0, here)
     return importlib.import_module("fluidised_bed")
 
 
@@ -415,7 +417,7 @@ def test_the_continuity_exchange_lets_a_dense_bed_settle_calmly(tmp_path):
     assert h["exchange_amplification"].max() < 1.0
     bench = _bed_benchmark()
     weight = 3840 * bench._weight() / bench.AREA  # 37 Pa
-    bed = (h["dp"] - 1000 * 9.81 * 0.023) / weight  # probes 23 mm apart
+    bed = (h["dp"] - bench.RHO * bench.G * 0.023) / weight  # probes 23 mm apart
     assert bed.min() > -1.5 and bed.max() < 2.5, (bed.min(), bed.max())
     assert abs(h["vz_mean"][-1]) < 1e-4 < abs(h["vz_mean"][h["t"] < 0.6]).max()
 
