@@ -103,7 +103,13 @@ class CouplingConfig:
     the fluid is given the drag at that predicted velocity.  A state at rest relative to the
     fluid is unchanged; in dilute flow 1 + G -> 1.  The one-cell response applies to each
     particle's own velocity, so its velocity fluctuations against its neighbours are damped as
-    strongly as the bed's collective motion."""
+    strongly as the bed's collective motion.  ``coarse_graining`` (l >= 1): each DEM particle is
+    a parcel that stands for l³ real particles of diameter d/l (its own diameter d; every size
+    and rate in ``[particles]`` is the parcels'); the drag, lifts and drag torque are those of
+    the l³ particles at the parcel's slip, so a parcel relaxes and settles as one real particle
+    does (Radl et al. 2011, as CFDEMcoupling's cg); volume forces need no factor; the contacts
+    are the parcels' own with the real material (Bierwisch et al. 2009: Hertz with unchanged
+    material parameters keeps the energy density)."""
 
     mode: str = "two-way"
     forces: tuple = ("drag:di-felice", "pressure-gradient")
@@ -120,6 +126,7 @@ class CouplingConfig:
     dispersion: str = "none"
     dispersion_seed: int = 0
     exchange: str = "held"
+    coarse_graining: float = 1.0
 
     def __post_init__(self):
         _req(self.mode in MODES, "mode", self.mode, f"one of {list(MODES)}")
@@ -135,6 +142,8 @@ class CouplingConfig:
         _req(self.dispersion in DISPERSION, "dispersion", self.dispersion,
              f"one of {list(DISPERSION)}")
         _req(self.exchange in EXCHANGES, "exchange", self.exchange, f"one of {list(EXCHANGES)}")
+        _req(self.coarse_graining >= 1, "coarse_graining", self.coarse_graining,
+             "must be >= 1 (parcel diameter / real particle diameter; 1: no coarse graining)")
         known = F_.names()
         drags = [f for f in self.forces if f.startswith("drag:")]
         for f in self.forces:
@@ -384,7 +393,9 @@ class CouplingManager:
         n = ps.n
         u_prime = None
         if self.walk is not None and n:  # the eddy each particle is in, on top of the mean flow
-            tau_p = ps.mass[:n] / (3 * np.pi * self.mu * 2 * ps.radius[:n])  # Stokes
+            # Stokes, of the real particle a parcel stands for: l² below the parcel's own
+            tau_p = ps.mass[:n] / (3 * np.pi * self.mu * 2 * ps.radius[:n]
+                                   * self.config.coarse_graining**2)
             u_rel = np.linalg.norm(u - ps.v[:n], axis=1)
             u_prime = self.walk.fluctuation(self.dem.t, ps.gid[:n], ke[:, 0], ke[:, 1], u_rel,
                                             tau_p, dt_f)
@@ -397,8 +408,8 @@ class CouplingManager:
         to_fluid = np.zeros((n, 3))
         added = np.zeros(n)
         if n:
-            evaluate(self.flags, n, ps.radius, ps.v, ps.omega, u, gp, cu, accel, eps, self.rho,
-                     self.mu, self.gravity, beta, Fh, Th, to_fluid, added)
+            evaluate(self.flags, n, ps.radius, self.config.coarse_graining, ps.v, ps.omega, u,
+                     gp, cu, accel, eps, self.rho, self.mu, self.gravity, beta, Fh, Th, to_fluid, added)
             out = ~inside
             beta[out] = added[out] = 0.0
             Fh[out] = Th[out] = to_fluid[out] = 0.0
@@ -553,6 +564,7 @@ class CouplingManager:
                 "relaxation_number": self.last_relaxation,
                 "relocated_by_tree_search": self.loc.searches,
                 "dispersion": self.config.dispersion,
+                "coarse_graining": self.config.coarse_graining,
                 "dispersion_eddies": 0 if self.walk is None else self.walk.eddies,
                 "dispersion_eddies_shorter_than_step": 0 if self.walk is None else self.walk.short_eddies,
                 "wall_coupled_s": self.times.as_dict()}

@@ -81,7 +81,8 @@ def analyse(run: Run, overlay: Run | None = None) -> dict:
     """The report's numbers for ``run`` (and the union of its contacts with ``overlay``'s)."""
     rec, h = run.impacts, run.hist
     out: dict = {"run": os.path.abspath(run.dir), "label": run.label,
-                 "window_s": [run.t_from, run.t_end], "workpiece_contacts": int(len(rec["t"]))}
+                 "window_s": [run.t_from, run.t_end], "workpiece_contacts": int(len(rec["t"])),
+                 "coarse_graining": float(run.summary.get("coarse_graining", 1.0))}
     # volume-flow balance over the particle phase: inlets against the outlet (the seed's
     # measure), and over every boundary the scene lists (walls too: the discrete wall flux)
     q_in = sum(-h[k] for k in h if k.startswith("Q_inlet"))
@@ -241,11 +242,14 @@ def markdown(res: dict, files: list[str]) -> str:
              f"{res['window_s'][1]:.4g} s (after the fluid spin-up).", "",
              "| quantity | value |", "|---|---|"]
     fb = res.get("flow_balance_rel", {})
-    rows = [("inflow (m³/s)", res.get("inflow_m3_s")),
+    rows = [("coarse graining l (each DEM particle, counted below, is a parcel of l³ particles)",
+             res.get("coarse_graining", 1.0)),
+            ("inflow (m³/s)", res.get("inflow_m3_s")),
             ("inlets - outlet imbalance, last step (%)", fb.get("last", float("nan")) * 100),
             ("inlets - outlet imbalance, worst step (%)", fb.get("max", float("nan")) * 100),
             ("fluid-phase flux out over all listed boundaries, worst (% of inflow; it equals "
-             "the volume rate of particles entering, which displace fluid)",
+             "the volume rate of particles entering, which displace fluid: the inflow's solids "
+             "fraction)",
              res.get("flow_balance_all_boundaries_rel", float("nan")) * 100),
             ("outlet mean velocity (m/s)", res.get("outlet_mean_velocity_m_s")),
             ("particles carried out (total)", res.get("particles_out_total")),

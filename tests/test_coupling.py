@@ -134,7 +134,7 @@ def test_particles_that_stay_in_their_cell_are_searched_nowhere(comm):
 
 
 def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pressure-gradient"),
-              start=(0.0101, 0.0099, 0.032), tm=None, rho_p=RHO_P):
+              start=(0.0101, 0.0099, 0.032), tm=None, rho_p=RHO_P, coarse_graining=1.0):
     """One sphere released at rest in a closed box of liquid (2 x 2 x 4 cm, 2k tetrahedra)."""
     tm = tm or _box(comm)
     params = FluidParams(density=1000.0, viscosity=mu, dt=dt, scheme="bdf1", gravity=G,
@@ -144,7 +144,7 @@ def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pr
     dem = DEMSolver(ps, _materials(), gravity=G, pair_contacts=mode == "four-way")
     cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params,
                          {k: NoSlip() for k in tm.facet_names}, dem,
-                         CouplingConfig(mode=mode, forces=forces))
+                         CouplingConfig(mode=mode, forces=forces, coarse_graining=coarse_graining))
     def owner():
         return comm.allreduce(comm.rank if cm._cell_by_gid[0] >= 0 else comm.size, op=dx.MPI.MIN)
 
@@ -186,6 +186,42 @@ def test_one_way_transient_has_the_stokes_time_constant(comm):
     vt = _terminal_sn(d, mu)
     exact = vt * (1 - np.exp(-t / tau))
     assert np.max(np.abs(v - exact)) < 0.01 * vt
+
+
+def test_a_coarse_grained_parcel_settles_as_the_particle_it_stands_for(comm):
+    """A parcel of l = 4 (d = 0.8 mm) standing for 64 spheres of 0.2 mm: the same v(t) as the
+    0.2 mm sphere of the test above, within 1 % of v_t (1 - exp(-t/τ)); as a 0.8 mm sphere it
+    would settle 15.7 times faster."""
+    d, mu, l = 2e-4, 0.1, 4.0
+    tau = RHO_P * d * d / (18 * mu)
+    t, v, _, _ = _settling(comm, "one-way", l * d, mu, tau / 20, 60, coarse_graining=l)
+    vt = _terminal_sn(d, mu)
+    assert np.max(np.abs(v - vt * (1 - np.exp(-t / tau)))) < 0.01 * vt
+    assert _terminal_sn(l * d, mu) > 15 * vt  # what the test would see without the scaling
+
+
+def test_coarse_graining_gives_a_parcel_the_forces_of_its_particles():
+    """Every force of the kernel on a parcel of l³ particles (l = 3) at some slip, rotation,
+    vorticity and ∇p is l³ times that on one of its particles, and its drag coefficient too:
+    drag, lifts and torque from the real diameter times the count, volume forces from the
+    parcel's volume (Radl et al. 2011)."""
+    from coupling.forces import kernel as K
+
+    flags = np.ones(K.N_FLAGS, dtype=np.int64)
+    flags[K.DRAG] = K.DRAG_LAWS["di-felice"]
+    flags[K.MODEL_B] = 0
+    rng = np.random.default_rng(3)
+    u, v, om, gp, cu, acc = (rng.normal(size=(1, 3)) * s for s in (0.3, 0.2, 50, 1e4, 80, 2))
+    out = {}
+    for r, l in ((5e-5, 1.0), (1.5e-4, 3.0)):
+        beta, added = np.zeros(1), np.zeros(1)
+        F, T, tf = np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3))
+        K.evaluate(flags, 1, np.array([r]), l, v, om, u, gp, cu, acc, np.array([0.8]), 900.0,
+                   0.005, np.array(G), beta, F, T, tf, added)
+        out[l] = (beta, added, F, T, tf)
+    for one, parcel in zip(out[1.0], out[3.0]):
+        assert np.any(one != 0)
+        assert np.allclose(parcel, 27 * one, rtol=1e-12, atol=0)
 
 
 def test_virtual_mass_lengthens_the_time_constant_by_the_added_mass(comm):

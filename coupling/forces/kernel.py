@@ -40,13 +40,17 @@ def drag_beta(law, d, eps, w, rho, mu):
 
 
 @njit(cache=True, parallel=True)
-def evaluate(flags, n, radius, v, omega, u, grad_p, curl_u, accel, eps, rho, mu, g,
+def evaluate(flags, n, radius, cg, v, omega, u, grad_p, curl_u, accel, eps, rho, mu, g,
              beta, F, T, to_fluid, added):
     """Fill beta, added (n,), F, T, to_fluid (n, 3) from the particle state and the fluid fields
-    at the particle centres (``accel``: the fluid's Du/Dt, read with the virtual mass only)."""
+    at the particle centres (``accel``: the fluid's Du/Dt, read with the virtual mass only).
+    ``cg``: the coarse-graining ratio l; a particle of radius r is a parcel of l³ particles of
+    diameter 2r/l, whose drag, lifts and torque it gets (Radl et al. 2011); volume forces act
+    on its own volume, which is theirs."""
+    count = cg**3
     for i in prange(n):
-        d = 2.0 * radius[i]
-        vp = math.pi * d**3 / 6.0
+        d = 2.0 * radius[i] / cg
+        vp = math.pi * (2.0 * radius[i]) ** 3 / 6.0
         w = np.empty(3)
         Om = np.empty(3)
         Fi = np.zeros(3)
@@ -55,11 +59,13 @@ def evaluate(flags, n, radius, v, omega, u, grad_p, curl_u, accel, eps, rho, mu,
             w[k] = u[i, k] - v[i, k]
             Om[k] = 0.5 * curl_u[i, k] - omega[i, k]
         wm = math.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
-        beta[i] = drag_beta(flags[DRAG], d, eps[i], wm, rho, mu)
+        beta[i] = count * drag_beta(flags[DRAG], d, eps[i], wm, rho, mu)
         if flags[SAFFMAN]:
             saffman_mei.force(d, w, curl_u[i], rho, mu, Fi)
         if flags[MAGNUS]:
             magnus.force(d, w, Om, rho, mu, Fi)
+        for k in range(3):  # Fi holds the lifts only
+            Fi[k] *= count
         if flags[VMASS]:
             virtual_mass.force(vp, rho, accel[i], Fi)
             added[i] = virtual_mass.added_mass(vp, rho)
@@ -74,6 +80,8 @@ def evaluate(flags, n, radius, v, omega, u, grad_p, curl_u, accel, eps, rho, mu,
             buoyancy.force(vp, rho, g, Fi)
         if flags[TORQUE]:
             rotational_drag.torque(d, Om, rho, mu, Ti)
+            for k in range(3):
+                Ti[k] *= count
         for k in range(3):
             F[i, k] = Fi[k]
             T[i, k] = Ti[k]
