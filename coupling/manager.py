@@ -248,7 +248,7 @@ class CouplingManager:
         self.outside = 0  # particle-steps with the centre outside the mesh
         self.last_force_sum = np.zeros(3)
         self.last_source_integral = np.zeros(3)
-        self.last_relaxation = 0.0
+        self.last_relaxation = self.max_relaxation = 0.0
         self.last_exchange_amplification = 0.0  # see exchange_amplification
         self._pressure_force = "pressure-gradient" in config.forces
         self._located = False
@@ -500,17 +500,20 @@ class CouplingManager:
 
     def _check_relaxation(self, beta, dt_f) -> None:
         """The momentum source is explicit: refuse a fluid step much longer than the fluid's
-        relaxation time ρ α_f V_c / Σβ in the most loaded cell."""
+        relaxation time ρ α_f V_c / Σβ in the most loaded cell (with ``smoothed``, ρ α_f / K at
+        the worst node of the smoothed drag density K, which is what the fluid feels)."""
         vf = self.vf
-        if len(vf.rows) == 0:
+        if self.config.void_fraction == "smoothed":  # the fluid sees the smoothed β density
+            K = vf.smoothed_drag_density(beta)       # (collective)
+            worst = float(np.max(dt_f * K / (self.rho * vf.alpha.x.array), initial=0.0))
+        elif len(vf.rows) == 0:
             worst = 0.0
         else:
             b = np.bincount(vf.cells, weights=vf.weights * beta[vf.rows], minlength=self.loc.n_owned)
-            a = vf.alpha.x.array[vf._dof] if self.config.void_fraction != "smoothed" else \
-                np.maximum(1.0 - vf.alpha_p.x.array[vf._dof], vf.alpha_min)
-            worst = float(np.max(dt_f * b / (self.rho * a * vf.volume)))
+            worst = float(np.max(dt_f * b / (self.rho * vf.alpha.x.array[vf._dof] * vf.volume)))
         worst = self.comm.allreduce(worst, op=dx.MPI.MAX)
         self.last_relaxation = worst
+        self.max_relaxation = max(self.max_relaxation, worst)
         if worst > self.config.relaxation_limit:
             raise CouplingError(
                 f"fluid.dt = {dt_f:.4g} s: the particle drag relaxes the fluid in "
@@ -562,6 +565,7 @@ class CouplingManager:
                 "alpha_min_bound_hits": self.vf.bound_hits,
                 "momentum_balance_rel_error": self.momentum_balance(),
                 "relaxation_number": self.last_relaxation,
+                "relaxation_number_max": self.max_relaxation,
                 "relocated_by_tree_search": self.loc.searches,
                 "dispersion": self.config.dispersion,
                 "coarse_graining": self.config.coarse_graining,

@@ -159,14 +159,19 @@ class VoidFraction:
         if self.method == "smoothed":
             self.smooth_vector(self.source, self.source_s)
 
+    def _set_drag_density(self, beta) -> np.ndarray:
+        """K = Σ w β / V_c per cell; returns the weights w β per (row, cell) entry."""
+        wb = self.weights * beta[self.rows]
+        K = np.bincount(self.cells, weights=wb, minlength=self.loc.n_owned).astype(np.float64)
+        self.K.x.array[:] = 0.0
+        self.K.x.array[self._dof] = K / self.volume
+        self.K.x.scatter_forward()
+        return wb
+
     def update_drag(self, beta, v) -> None:
         """K and KU of the implicit drag from the particles' β (n,) and velocities v (n, 3)."""
         n_own = self.loc.n_owned
-        wb = self.weights * beta[self.rows]
-        K = np.bincount(self.cells, weights=wb, minlength=n_own).astype(np.float64) / self.volume
-        self.K.x.array[:] = 0.0
-        self.K.x.array[self._dof] = K
-        self.K.x.scatter_forward()
+        wb = self._set_drag_density(beta)
         a = self.KU.x.array.reshape(-1, 3)
         a[:] = 0.0
         for k in range(3):
@@ -176,6 +181,12 @@ class VoidFraction:
         if self.method == "smoothed":
             self.smooth_scalar(self.K, self.K_s)
             self.smooth_vector(self.KU, self.KU_s)
+
+    def smoothed_drag_density(self, beta) -> np.ndarray:
+        """Σ w β / V_c smoothed like α_f (P1 dof values, kg/(m³ s); ``smoothed`` only)."""
+        self._set_drag_density(beta)
+        self.smooth_scalar(self.K, self.K_s)
+        return self.K_s.x.array
 
     def fluid_terms(self):
         """(S, K, KU) as the fluid sees them: the cell-wise fields, or their smoothed P1
