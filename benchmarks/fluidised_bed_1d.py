@@ -229,7 +229,7 @@ def main(argv=None):
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     u_t = terminal_velocity()
-    stem = os.path.join(args.out, "fluidised_bed_1d" + ("" if args.end == 3.0 else "_check")
+    stem = os.path.join(args.out, "fluidised_bed_1d" + ("" if args.end == 3.0 else f"_{args.end:g}s")
                         + (f"_{args.exchange}" if args.exchange else "")
                         + ("_random" if args.start == "random" else ""))
     rows, profiles = [], []
