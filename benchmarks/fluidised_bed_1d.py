@@ -22,13 +22,25 @@ slab over the bed (its height as benchmarks/fluidised_bed.py measures it): the h
     /usr/bin/python3 benchmarks/fluidised_bed_1d.py                 # the runs of the table
     /usr/bin/python3 benchmarks/fluidised_bed_1d.py --only cells:0.1 --end 0.2   # a check
 
-Writes benchmarks/results/fluidised_bed_1d.csv and .png.
+Writes benchmarks/results/fluidised_bed_1d[_<end>s][_random][_lowest].csv, .png, _profiles.npz.
+
+Found (2026-12-17): from the scene's lattice the layers of 256 spheres stay intact (every
+particle of a slab feels the same force; nothing mixes them), so ``--start random`` is the
+meaningful start.  From it, cell-layer slabs give ε 0.6366 at 0.1 u_t (+7.6 %, the FEM's 0.6365):
+the face at 6.67 mm above the distributor holds the top (H = face + r), the lower layer settles
+on the distributor (Δp/W 0.81); at 0.3 u_t (6 s) the face at 10 mm holds it at the drag law's
+voidage; at 0.5 u_t -2.9 % against the drag law, frozen.  The 1 mm volume-split slabs: +2.5 %
+at 0.1 u_t, -0.3 % at 0.5 u_t (3 s; +2.5 % at 6 s, rising in steps).  The homogeneous field:
++0.4 % at 0.1 u_t; at 0.5 u_t -2.2 % (3 s), -0.5 % (6 s) only because the bed lifts off the
+distributor as a block of the random start's voidage 0.70 and the gap counts in its height
+(--bed-bottom lowest: it floats away, ε 0.95 at 6 s).  Within a slab every particle feels the
+same force: the structure inside a slab is neutral and freezes (no fluid agitation) in what the
+start and the slab faces make of it.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import os
 import sys
@@ -55,6 +67,7 @@ TOP = 0.03     # the column's height (mesh lz)
 BIN = 5e-4     # profile bins (m)
 SAMPLE = 5     # fluid steps between samples of the bed height and profile (10 ms)
 VARIANTS = {"cells": 10.0 / 3 * 1e-3, "split": 1e-3, "bed": None}
+BED_BOTTOM = "floor"  # --bed-bottom
 RUNS = ["cells:0.1", "cells:0.5", "split:0.1", "split:0.5", "bed:0.1", "bed:0.5", "cells:0.3"]
 
 
@@ -96,8 +109,10 @@ def fluid_1d(ps, U, floor, h, split, alpha_min):
     n = ps.n
     z, r = ps.x[:n, 2], ps.radius[:n]
     vp = 4 / 3 * np.pi * r**3
-    if h is None:  # one slab over the bed: its height as benchmarks/fluidised_bed.py defines it
-        edges = np.array([floor, floor + bed_voidage(z, r, AREA, floor)["height"]])
+    if h is None:  # one slab over the bed: its top as benchmarks/fluidised_bed.py defines it,
+        # its bottom the distributor or (BED_BOTTOM "lowest") the lowest sphere's
+        low = max(floor, float((z - r).min())) if BED_BOTTOM == "lowest" else floor
+        edges = np.array([low, floor + bed_voidage(z, r, AREA, floor)["height"]])
         rows, slabs, w = np.arange(n), np.zeros(n, int), np.ones(n)
     else:
         edges = floor + h * np.arange(int(math.ceil((TOP - floor) / h - 1e-9)) + 1)
@@ -178,7 +193,8 @@ def run(variant: str, ratio: float, u_t: float, end: float, exchange: str | None
     e = float(np.mean(eps_h))
     prof = 1 - np.mean(profile, axis=0) * vp.mean() / (AREA * BIN)
     return dict(variant=variant, slab_h_mm=h * 1e3 if h else float("nan"), U_over_ut=ratio, U=U,
-                exchange=exchange, start=start, sub_steps=N, end_time=end, eps=e, eps_std=float(np.std(eps_h)),
+                exchange=exchange, start=start, sub_steps=N, end_time=end, eps=e,
+                eps_std=float(np.std(eps_h)),
                 eps_rz=rz, eps_error=e / rz - 1, eps_drag_law=drag_law_equilibrium(U),
                 eps_error_drag_law=e / drag_law_equilibrium(U) - 1,
                 eps_core=float(np.mean(core)), height_mm=1e3 * float(np.mean(height)),
@@ -226,12 +242,18 @@ def main(argv=None):
                     help="instead of the scene's coupling.exchange")
     ap.add_argument("--start", choices=("lattice", "random"), default="lattice",
                     help="the scene's lattice, or its spheres at random (solid fraction 0.3)")
+    ap.add_argument("--bed-bottom", choices=("floor", "lowest"), default="floor",
+                    help="variant bed: its slab from the distributor or from the lowest sphere")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
+    global BED_BOTTOM
+    BED_BOTTOM = args.bed_bottom
     u_t = terminal_velocity()
-    stem = os.path.join(args.out, "fluidised_bed_1d" + ("" if args.end == 3.0 else f"_{args.end:g}s")
+    stem = os.path.join(args.out, "fluidised_bed_1d"
+                        + ("" if args.end == 3.0 else f"_{args.end:g}s")
                         + (f"_{args.exchange}" if args.exchange else "")
-                        + ("_random" if args.start == "random" else ""))
+                        + ("_random" if args.start == "random" else "")
+                        + ("_lowest" if args.bed_bottom == "lowest" else ""))
     rows, profiles = [], []
     for spec in args.only:
         variant, ratio = spec.split(":")
