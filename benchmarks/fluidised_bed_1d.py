@@ -154,16 +154,18 @@ def run(variant: str, ratio: float, u_t: float, end: float, exchange: str | None
                                                                cfg.alpha_min)
         beta, F, T = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
         # drag first, to close the slab's momentum balance (held ∇p = 0 in this call)
-        evaluate(flags, n, ps.radius, ps.v, ps.omega, u, np.zeros((n, 3)), np.zeros((n, 3)),
-                 np.zeros((n, 3)), eps, rho, mu, g, beta, F, T, np.zeros((n, 3)), np.zeros(n))
+        evaluate(flags, n, ps.radius, cfg.coarse_graining, ps.v, ps.omega, u, np.zeros((n, 3)),
+                 np.zeros((n, 3)), np.zeros((n, 3)), eps, rho, mu, g, beta, F, T,
+                 np.zeros((n, 3)), np.zeros(n))
         drag = beta * (u[:, 2] - ps.v[:n, 2])
         # model A, steady 1D: α dp/dz = -α ρ g - Σ drag / V  (g[2] = -9.81)
         dpdz = rho * g[2] - np.bincount(slabs, w * drag[rows], len(vol)) / (alpha * vol)
         gp = np.zeros((n, 3))
         gp[:, 2] = np.bincount(rows, w * dpdz[slabs], n)
         F[:] = 0.0
-        evaluate(flags, n, ps.radius, ps.v, ps.omega, u, gp, np.zeros((n, 3)), np.zeros((n, 3)),
-                 eps, rho, mu, g, beta, F, T, np.zeros((n, 3)), np.zeros(n))
+        evaluate(flags, n, ps.radius, cfg.coarse_graining, ps.v, ps.omega, u, gp,
+                 np.zeros((n, 3)), np.zeros((n, 3)), eps, rho, mu, g, beta, F, T,
+                 np.zeros((n, 3)), np.zeros(n))
         beta_seen, u_seen = beta, u
         if exchange == "continuity":  # as CouplingManager.step
             gain = continuity_gain(eps, True)
