@@ -409,7 +409,8 @@ class CouplingManager:
         added = np.zeros(n)
         if n:
             evaluate(self.flags, n, ps.radius, self.config.coarse_graining, ps.v, ps.omega, u,
-                     gp, cu, accel, eps, self.rho, self.mu, self.gravity, beta, Fh, Th, to_fluid, added)
+                     gp, cu, accel, eps, self.rho, self.mu, self.gravity, beta, Fh, Th, to_fluid,
+                     added)
             out = ~inside
             beta[out] = added[out] = 0.0
             Fh[out] = Th[out] = to_fluid[out] = 0.0
@@ -500,8 +501,8 @@ class CouplingManager:
 
     def _check_relaxation(self, beta, dt_f) -> None:
         """The momentum source is explicit: refuse a fluid step much longer than the fluid's
-        relaxation time ρ α_f V_c / Σβ in the most loaded cell (with ``smoothed``, ρ α_f / K at
-        the worst node of the smoothed drag density K, which is what the fluid feels)."""
+        relaxation time ρ α_f V_c / Σβ in the most loaded cell (with ``smoothed``, ρ α_f / K
+        at the worst node of the smoothed drag density K, which is what the fluid feels)."""
         vf = self.vf
         if self.config.void_fraction == "smoothed":  # the fluid sees the smoothed β density
             K = vf.smoothed_drag_density(beta)       # (collective)
