@@ -57,7 +57,7 @@ from benchmarks.fluidised_bed import (AREA, SCENE, drag_law_equilibrium,  # noqa
 from coupling.coupled_run import build_dem  # noqa: E402
 from coupling.forces.kernel import evaluate  # noqa: E402
 from coupling.manager import continuity_gain  # noqa: E402
-from coupling.postprocess import bed_voidage  # noqa: E402
+from coupling.postprocess import bed_voidage, slab_volumes  # noqa: E402
 from coupling.scene import load_scene  # noqa: E402
 from dem.solver import External  # noqa: E402
 from fem_fluid import _dolfinx as dx  # noqa: E402
@@ -78,10 +78,7 @@ def slab_weights(z, r, edges, split: bool):
     if not split:
         s = np.clip(np.searchsorted(edges, z, side="right") - 1, 0, k - 1)
         return np.arange(n), s, np.ones(n)
-    # the sphere part below each plane (postprocess.slab_solid_fraction's cap volumes)
-    h = np.clip(edges[None, :] - z[:, None], -r[:, None], r[:, None])
-    below = np.pi * (r[:, None] ** 2 * (h + r[:, None]) - (h**3 + r[:, None] ** 3) / 3.0)
-    frac = np.diff(below, axis=1) / (4 / 3 * np.pi * r[:, None] ** 3)
+    frac = slab_volumes(z, r, edges) / (4 / 3 * np.pi * r[:, None] ** 3)
     rows, slabs = np.nonzero(frac > 0)
     return rows, slabs, frac[rows, slabs]
 

@@ -96,20 +96,21 @@ def bed_voidage(z, radius, area: float, floor: float, core=(0.25, 0.75)) -> dict
                 eps_core=1 - float(slab_solid_fraction(z, r, area, [lo, hi])[0]))
 
 
+def slab_volumes(z, radius, edges) -> np.ndarray:
+    """(n, k): the volume of sphere i (centre height z, radius) between the planes edges[k] and
+    edges[k+1], each sphere cut exactly by the planes (cap volumes)."""
+    z = np.asarray(z, float)[:, None]
+    r = np.asarray(radius, float)[:, None]
+    s = np.clip(np.asarray(edges, float)[None, :] - z, -r, r)  # plane height from the centre
+    below = np.pi * (r**2 * (s + r) - (s**3 + r**3) / 3.0)  # the sphere part below it
+    return np.diff(below, axis=1)
+
+
 def slab_solid_fraction(z, radius, area: float, edges) -> np.ndarray:
     """Solid fraction of horizontal slabs [edges[k], edges[k+1]] of cross-section ``area``, with
     each sphere cut exactly by the slab planes (cap volumes), so slabs may be thinner than a
     particle."""
-    z = np.asarray(z, float)[:, None]
-    r = np.asarray(radius, float)[:, None]
-    e = np.asarray(edges, float)[None, :]
-
-    def below(h):  # volume of the sphere part below height h (relative to its centre)
-        s = np.clip(h, -r, r)
-        return np.pi * (r**2 * (s + r) - (s**3 + r**3) / 3.0)
-
-    v = below(e - z)
-    vol = np.diff(v, axis=1).sum(axis=0)
+    vol = slab_volumes(z, radius, edges).sum(axis=0)
     return vol / (area * np.diff(np.asarray(edges, float)))
 
 
