@@ -123,6 +123,8 @@ def main(argv=None) -> int:
     sw = sub.add_parser("sweep", help="run the cases of a sweep file (resumable) and report them")
     sw.add_argument("sweep")
     sw.add_argument("-o", "--output", default=None, help="output directory (default results/NAME)")
+    sw.add_argument("-j", "--jobs", type=int, default=1,
+                    help="cases run at a time, each as a one-rank process (default 1)")
     sw.set_defaults(fn=_sweep)
     _mesh_parsers(sub)
     args = ap.parse_args(argv)

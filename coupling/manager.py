@@ -36,6 +36,7 @@ from .voidfraction import METHODS, VoidFraction
 
 MODES = ("one-way", "two-way", "four-way")
 DISPERSION = ("none", "random-walk")
+PARTICLE_VELOCITY = ("point", "cell-mean")
 
 
 def _req(ok, key, value, allowed):
@@ -85,10 +86,17 @@ class CouplingConfig:
     still feel, and in two-way pass on, the fluid forces.  ``relaxation_limit``: the largest
     dt_f β_cell/(ρ α_f) allowed for the explicit momentum source (above about 2 the exchange
     oscillates); ``alpha_min``: lower bound of α_f.  ``drag``: how the fluid sees the particle
-    drag: ``explicit`` (the source holds the forces the particles felt: ∫S = -ΣF to round-off,
-    stable for dt_f below the relaxation limit) or ``implicit`` (S = Σ w β (v_p - u)/V_c with
-    the fluid's new u: no step limit; the exchange balances to O(dt_f), exactly in a steady
-    state; the particles still see u at their centres).  ``spinup_time``: the fluid alone is
+    drag: ``explicit`` (the source holds the mean forces the particles felt over the step:
+    ∫S = -ΣF to round-off, stable for dt_f below the relaxation limit) or ``implicit`` (the
+    fluid solve holds c (v_p - u) with its new u, c the particle's drag impulse per unit slip
+    over the next step (:meth:`CouplingManager._drag_coefficient`); the next step's particles
+    take that drag and the fluid the difference to the drag they actually felt, explicitly:
+    no step limit, and the exchange conserves momentum to round-off; the particles see the
+    cell-mean u that c (v_p - u) acts on, the difference to u at their centres goes with the
+    rest).  ``particle_velocity``: the fluid velocity a particle sees, ``point`` (at its centre)
+    or ``cell-mean`` (the mean over the cells its volume is in, smoothed like α_f with
+    ``smoothed``: the velocity the implicit drag acts on; a dense bed on cells of a few particle
+    diameters needs it, see README).  ``spinup_time``: the fluid alone is
     advanced that long (steps of ``spinup_dt``, default the fluid's dt) before the particles
     move, so that they enter a developed flow (the clock then starts the particles at that
     time; a turbulent device flow from rest takes several through-flow times).
@@ -127,6 +135,7 @@ class CouplingConfig:
     dispersion_seed: int = 0
     exchange: str = "held"
     coarse_graining: float = 1.0
+    particle_velocity: str = "point"
 
     def __post_init__(self):
         _req(self.mode in MODES, "mode", self.mode, f"one of {list(MODES)}")
@@ -142,6 +151,8 @@ class CouplingConfig:
         _req(self.dispersion in DISPERSION, "dispersion", self.dispersion,
              f"one of {list(DISPERSION)}")
         _req(self.exchange in EXCHANGES, "exchange", self.exchange, f"one of {list(EXCHANGES)}")
+        _req(self.particle_velocity in PARTICLE_VELOCITY, "particle_velocity",
+             self.particle_velocity, f"one of {list(PARTICLE_VELOCITY)}")
         _req(self.coarse_graining >= 1, "coarse_graining", self.coarse_graining,
              "must be >= 1 (parcel diameter / real particle diameter; 1: no coarse graining)")
         known = F_.names()
@@ -221,11 +232,12 @@ class CouplingManager:
         self.fluid = fem_fluid.FluidSolver(
             msh, facet_tags, facet_names, params, boundaries,
             alpha=self.vf.alpha if self.two_way else None, source=source)
-        if self.implicit:  # the drag the fluid felt, for the momentum balance
+        if self.implicit:  # what the implicit drag gives the fluid
             u = ufl.split(self.fluid.w)[0]
             self._drag_forms = [dx.form((KU[i] - K * u[i]) * ufl.dx) for i in range(3)]
-            if config.void_fraction == "smoothed":  # particles see the smoothed velocity
-                self._u_smooth = dx.dolfinx.fem.Function(vf.source_s.function_space)
+        self._cell_mean = self.two_way and (self.implicit or config.particle_velocity == "cell-mean")
+        if self._cell_mean and config.void_fraction == "smoothed":  # the smoothed velocity
+            self._u_smooth = dx.dolfinx.fem.Function(self.vf.source_s.function_space)
         self.setup_s = time.perf_counter() - t0
         self.flags = config.flags(params.model)
         self.rho, self.mu = params.density, params.viscosity
@@ -242,6 +254,9 @@ class CouplingManager:
                                        or self.flags[F_.TORQUE]),
                                   k_eps=self.walk is not None, accel=bool(self.flags[F_.VMASS]))
         self._cell_by_gid = np.full(0, -1, dtype=np.int64)
+        self._c_by_gid = np.zeros(0)  # implicit drag: each particle's c of the last solve
+        self._paid = np.zeros(3)  # ... and what that solve's implicit drag gave the fluid
+        self._prepay_residual = np.zeros(3)
         self._n_located = -1
         self.times = StepTimes()
         self.steps = 0
@@ -284,16 +299,19 @@ class CouplingManager:
         return out
 
     def _sample(self, cells):
-        """u, ∇p, ∇×u, Du/Dt, α_f at the particle centres, on every rank; ``inside`` marks particles
-        whose centre some rank found in the mesh."""
+        """u (as ``particle_velocity`` says), ∇p, ∇×u, Du/Dt, α_f at the particle centres, on
+        every rank; ``inside`` marks particles whose centre some rank found in the mesh; ``um``
+        the cell-mean u (None unless the implicit drag or the particles need it)."""
         ps = self.dem.particles
         n = ps.n
         mine = np.flatnonzero(cells >= 0)
         ke_col = 11
         acc_col = ke_col + (2 if self.walk is not None else 0)
         vmass = self.fields.accel is not None
-        buf = np.zeros((n, acc_col + (3 if vmass else 0)))
-        u, gp, cu = self.fields.at(ps.x[mine], cells[mine], velocity=not self.implicit)
+        um_col = acc_col + (3 if vmass else 0)
+        buf = np.zeros((n, um_col + (3 if self._cell_mean else 0)))
+        point = self.config.particle_velocity == "point" or not self.two_way
+        u, gp, cu = self.fields.at(ps.x[mine], cells[mine], velocity=point)
         buf[mine, 0:3], buf[mine, 3:6], buf[mine, 6:9] = u, gp, cu
         if self.walk is not None:
             buf[mine, ke_col:acc_col] = self.fields.k_eps(ps.x[mine], cells[mine])
@@ -308,7 +326,7 @@ class CouplingManager:
         else:
             buf[mine, 9] = 1.0
         buf[mine, 10] = 1.0
-        if self.implicit:  # drag with the cell-mean velocity the fluid's implicit drag uses
+        if self._cell_mean:  # the cell-mean velocity the fluid's implicit drag acts on
             vf = self.vf
             if self.config.void_fraction == "smoothed":
                 vf.smooth_vector(self.fields.u, self._u_smooth)
@@ -316,14 +334,16 @@ class CouplingManager:
             else:
                 um = self.fields.cell_means(self.loc.n_owned, vf.volume)
             for k in range(3):
-                buf[:, k] = np.bincount(vf.rows, weights=vf.weights * um[vf.cells, k],
-                                        minlength=n)
+                buf[:, um_col + k] = np.bincount(vf.rows, weights=vf.weights * um[vf.cells, k],
+                                                 minlength=n)
         buf = self._allsum(buf)
         inside = buf[:, 10] > 0.5
         buf[~inside, 9] = 1.0  # no fluid there: its forces are zeroed after evaluation
         ke = buf[:, ke_col:acc_col] if self.walk is not None else None
-        accel = buf[:, acc_col:] if vmass else np.zeros((n, 3))
-        return buf[:, 0:3], buf[:, 3:6], buf[:, 6:9], accel, buf[:, 9], inside, ke
+        accel = buf[:, acc_col:um_col] if vmass else np.zeros((n, 3))
+        um = buf[:, um_col:] if self._cell_mean else None
+        u = buf[:, 0:3] if point else um
+        return u, buf[:, 3:6], buf[:, 6:9], accel, buf[:, 9], inside, ke, um
 
     # --- the coupled step -------------------------------------------------------------------------
     def initialise(self) -> None:
@@ -389,8 +409,9 @@ class CouplingManager:
             t0 = now
         cells = self._cell_by_gid[ps.gid[: ps.n]]
         self.fields.update()
-        u, gp, cu, accel, eps, inside, ke = self._sample(cells)
+        u, gp, cu, accel, eps, inside, ke, um = self._sample(cells)
         n = ps.n
+        prepaid = self._prepaid(um, inside, n) if self.implicit else None
         u_prime = None
         if self.walk is not None and n:  # the eddy each particle is in, on top of the mean flow
             # Stokes, of the real particle a parcel stands for: l² below the parcel's own
@@ -433,7 +454,7 @@ class CouplingManager:
         gid_before = ps.gid[:n].copy()
         vmass = self.fields.accel is not None
         respond = moving and self.config.exchange == "continuity"
-        v_before = ps.v[:n].copy() if vmass or respond else None
+        v_before = ps.v[:n].copy()
         beta_seen, u_seen = beta, u
         if respond:  # β (u - v0) - β gain (v - v0) = β gain (v0 + (u - v0)/gain - v)
             gain = continuity_gain(eps, self._pressure_force)
@@ -441,9 +462,11 @@ class CouplingManager:
             u_seen = v_before + (u - v_before) / gain[:, None]
         if self.config.frozen_particles:
             self.dem.t += dt_f
+            v_mean = v_before
         else:
-            self.dem.advance(N, dt_p, External(Fh, Th, beta_seen, u_seen,
-                                               added if vmass else None))
+            ext = External(Fh, Th, beta_seen, u_seen, added if vmass else None)
+            self.dem.advance(N, dt_p, ext)
+            v_mean = ext.v_sum / dt_f  # the kicks' mean velocity: the drag felt is β (u - v_mean)
         t3 = time.perf_counter()
         T.dem += t3 - t2
 
@@ -455,12 +478,9 @@ class CouplingManager:
             pos[gid_before] = np.arange(n)
             old = pos[ps.gid[:m]]
             beta, u, Fh, to_fluid, eps = beta[old], u[old], Fh[old], to_fluid[old], eps[old]
-            if u_prime is not None:
-                u_prime = u_prime[old]
-            if vmass:
-                added = added[old]
-            if v_before is not None:
-                v_before = v_before[old]
+            beta_seen, v_before, added = beta_seen[old], v_before[old], added[old]
+            if prepaid is not None:
+                prepaid = prepaid[old]
         if vmass:  # the virtual mass's implicit part, -m_a dv/dt over the step, on the fluid too
             to_fluid = to_fluid - added[:, None] * (ps.v[:m] - v_before) / dt_f
         cells = self._locate()
@@ -473,15 +493,22 @@ class CouplingManager:
             t5 = time.perf_counter()
             T.void_fraction += t5 - t4
             u_drag = u
-            if respond:  # the fluid velocity the particles saw at their new velocity:
+            if respond:  # the fluid velocity the particles saw at their velocity over the step:
                 # continuity's -δu/δv = (1 - α)/α = gain without the pressure force, less 1
-                u_drag = u - (continuity_gain(eps, False) - 1)[:, None] * (ps.v[:m] - v_before)
-            f_p = to_fluid + beta[:, None] * (u_drag - ps.v[:m])  # the fluid's force on each
-            self.last_force_sum = f_p[ps.alive[:m]].sum(axis=0)
-            if self.implicit:  # the fluid's implicit drag knows its own u, not the eddies'
-                eddy = 0.0 if u_prime is None else beta[:, None] * u_prime
-                self.vf.update_source(to_fluid + eddy)
-                self.vf.update_drag(beta, ps.v[:m])
+                u_drag = u - (continuity_gain(eps, False) - 1)[:, None] * (v_mean - v_before)
+            # the fluid's mean force on each particle over the step (the momentum it received)
+            f_p = to_fluid + beta[:, None] * (u_drag - v_mean)
+            alive = ps.alive[:m]
+            self.last_force_sum = f_p[alive].sum(axis=0)
+            if self.implicit:  # the last solve paid `prepaid`; the rest goes explicitly
+                rest = f_p - prepaid
+                self.vf.update_source(rest)
+                c = self._drag_coefficient(beta, beta_seen, ps.mass[:m] + added, eps, N, dt_p,
+                                           dt_f, respond)
+                self._c_by_gid[ps.gid[:m]] = c
+                self.vf.update_drag(c, ps.v[:m])
+                self.last_source_integral = (self.vf.source_integral() + rest[alive].sum(axis=0)
+                                             - self.last_force_sum + self._prepay_residual)
             else:
                 self.vf.update_source(f_p)
                 self.last_source_integral = self.vf.source_integral()
@@ -490,14 +517,48 @@ class CouplingManager:
         t6 = time.perf_counter()
         its = 0 if self.fluid.params.steady else self.fluid.step(dt_f)
         T.fluid += time.perf_counter() - t6
-        if self.implicit:
+        if self.implicit:  # what the fluid paid in advance for the next step's drag
             t7 = time.perf_counter()
-            drag = np.array([self.comm.allreduce(dx.dolfinx.fem.assemble_scalar(f), op=dx.MPI.SUM)
-                             for f in self._drag_forms])
-            self.last_source_integral = self.vf.source_integral() + drag
+            self._paid = np.array([self.comm.allreduce(dx.dolfinx.fem.assemble_scalar(f),
+                                                       op=dx.MPI.SUM) for f in self._drag_forms])
             T.source += time.perf_counter() - t7
         self.steps += 1
         return its
+
+    def _prepaid(self, u, inside, n) -> np.ndarray:
+        """c (u - v) per particle (n, 3): the drag the last solve's implicit term c (v - u) has
+        already given the fluid for the coming step (c of that solve, u as sampled now, v the
+        velocities it saw); records how far the particles' sum is from the assembled term."""
+        ps = self.dem.particles
+        if len(self._c_by_gid) < ps.next_gid:
+            grown = np.zeros(max(ps.next_gid, 2 * len(self._c_by_gid)))
+            grown[: len(self._c_by_gid)] = self._c_by_gid
+            self._c_by_gid = grown
+        c = np.where(inside, self._c_by_gid[ps.gid[:n]], 0.0)  # inserted ones: 0
+        prepaid = c[:, None] * (u - ps.v[:n])
+        self._prepay_residual = self._paid + prepaid.sum(axis=0)
+        return prepaid
+
+    def _drag_coefficient(self, beta, beta_seen, mass, alpha, N, dt_p, dt_f, respond):
+        """c (kg/s) of the fluid's implicit drag c (v - u): the drag impulse the particle will
+        take over the next step per unit u - v, with u held and the drag alone acting.  Its 2N
+        semi-implicit kicks of h = dt_p/2 (dem.integrate) relax v towards u by
+        γ = 1 - (1 + h β/m)^(-2N), an impulse m γ (u - v): c = m γ/dt_f, which tends to β for
+        dt_f far below m/β and to m/dt_f far above.  A particle and its cell then exchange as
+        a convex combination, conserving momentum at any dt_f (the partial elimination
+        algorithm, Spalding 1980, for the sub-stepped particle).  Frozen particles: c = β.
+        With the continuity exchange, c follows the drag the fluid is given,
+        β (u - v0) - (β/α)(v - v0)."""
+        if self.config.frozen_particles:
+            return beta.copy()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gamma = -np.expm1(-2 * N * np.log1p(0.5 * dt_p * beta_seen / mass))
+            felt = np.where(beta_seen > 0, mass * gamma / (dt_f * beta_seen), 0.0)
+        if not respond:
+            return beta * felt
+        # the fluid is given β (u - v0) - (β/α)(v - v0); the particle relaxes with β gain
+        ratio = continuity_gain(alpha, False) / continuity_gain(alpha, self._pressure_force)
+        return beta * (1 - ratio * (1 - felt))
 
     def _check_relaxation(self, beta, dt_f) -> None:
         """The momentum source is explicit: refuse a fluid step much longer than the fluid's
@@ -533,6 +594,8 @@ class CouplingManager:
              "times": np.array([t[k] for k in t])}
         if self.walk is not None:
             d.update(self.walk.state())
+        if self.implicit:
+            d.update(drag_c_by_gid=self._c_by_gid.copy(), drag_paid=self._paid.copy())
         return d
 
     def restore(self, d: dict) -> None:
@@ -549,6 +612,8 @@ class CouplingManager:
             setattr(self.times, k, float(v))
         if self.walk is not None:
             self.walk.restore(d)
+        if self.implicit and "drag_c_by_gid" in d:
+            self._c_by_gid, self._paid = d["drag_c_by_gid"].copy(), d["drag_paid"].copy()
         self._located = True
 
     # --- diagnostics --------------------------------------------------------------------------------

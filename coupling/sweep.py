@@ -13,7 +13,10 @@ A sweep file names a base scene and its cases, each a set of changes to the base
 
 Each case runs into ``OUTPUT/<case>`` (``OUTPUT`` = ``results/<name>`` or ``-o``) with its own
 scene copy.  The sweep is resumable: a case whose directory holds a ``summary.json`` for the same
-scene text is skipped; one with a checkpoint of the same scene continues from it.
+scene text is skipped; one with a checkpoint of the same scene continues from it.  ``--jobs N``
+runs N cases at a time, each as its own one-rank process (log in ``OUTPUT/<case>/run.log``,
+``NUMBA_NUM_THREADS`` = cores / N unless set): the cases are independent, so N single-rank runs
+use N cores better than one N-rank run, whose replicated DEM does not scale.
 """
 
 from __future__ import annotations
@@ -21,7 +24,10 @@ from __future__ import annotations
 import math
 import os
 import re
+import subprocess
+import sys
 import tomllib
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,8 +166,41 @@ def _finished(d: str, text: str) -> bool:
     return same and os.path.exists(os.path.join(d, "summary.json"))
 
 
-def run_sweep(path: str, output: str | None = None, comm=None, log=print) -> dict:
-    """Run every unfinished case, then the reports; returns the sweep's results."""
+def run_in_processes(runs, jobs: int, log=print) -> None:
+    """Run ``runs`` [(name, scene path, output dir, restart or None)] ``jobs`` at a time, each as
+    ``python -m coupling run`` on one rank; raises a CouplingError naming every case that failed
+    and the end of its log."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+    env.setdefault("NUMBA_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // jobs)))
+    env.setdefault("OMP_NUM_THREADS", "1")
+
+    def one(run):
+        name, spath, d, restart = run
+        cmd = [sys.executable, "-m", "coupling", "run", spath, "-o", d]
+        if restart:
+            cmd += ["--restart", restart]
+        log(f"[vansdem] sweep: case {name} started (log {os.path.join(d, 'run.log')})")
+        with open(os.path.join(d, "run.log"), "w") as f:
+            rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+        log(f"[vansdem] sweep: case {name} " + ("finished" if rc == 0 else f"failed (exit {rc})"))
+        return rc
+
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        codes = list(pool.map(one, runs))
+    failed = [(r, c) for r, c in zip(runs, codes) if c != 0]
+    if failed:
+        tails = []
+        for (name, _, d, _), rc in failed:
+            with open(os.path.join(d, "run.log"), errors="replace") as f:
+                tails.append(f"case {name} (exit {rc}):\n" + "".join(f.readlines()[-5:]))
+        raise CouplingError("sweep: " + "\n".join(tails))
+
+
+def run_sweep(path: str, output: str | None = None, comm=None, log=print, jobs: int = 1) -> dict:
+    """Run every unfinished case (``jobs`` at a time as separate one-rank processes, see
+    :func:`run_in_processes`), then the reports; returns the sweep's results."""
     from fem_fluid import _dolfinx as dx
 
     from .report import report
@@ -170,9 +209,13 @@ def run_sweep(path: str, output: str | None = None, comm=None, log=print) -> dic
 
     comm = comm or dx.MPI.COMM_WORLD
     say = log if comm.rank == 0 else (lambda *a, **k: None)
+    if jobs < 1 or (jobs > 1 and comm.size > 1):
+        raise CouplingError(f"sweep --jobs = {jobs}: at least 1, and more than 1 only without "
+                            "mpirun (each case then runs as its own one-rank process)")
     name, base, cases = load_sweep(path)
     out = output or os.path.join("results", name)
     texts = case_texts(name, base, cases)
+    pending = []
     for k, c in enumerate(cases, 1):
         d = os.path.join(out, c.name)
         if _finished(d, texts[c.name]):
@@ -189,9 +232,14 @@ def run_sweep(path: str, output: str | None = None, comm=None, log=print) -> dic
             with open(spath, "w") as f:
                 f.write(texts[c.name])
         comm.barrier()
+        if jobs > 1:
+            pending.append((f"{k}/{len(cases)} {c.name}", spath, d, restart))
+            continue
         say(f"[vansdem] sweep {name}: case {k}/{len(cases)} {c.name}"
             + (f" (continuing from {restart})" if restart else ""))
         run_scene(load_scene(spath), output_dir=d, comm=comm, log=log, restart=restart)
+    if pending:
+        run_in_processes(pending, jobs, say)
     results = {}
     if comm.rank == 0:
         for c in cases:
@@ -424,7 +472,7 @@ def main_sweep(args) -> int:
     from meshes.load import MeshError
 
     try:
-        run_sweep(args.sweep, args.output)
+        run_sweep(args.sweep, args.output, jobs=args.jobs)
     except (CouplingError, MeshError, DEMError) as e:
         print(f"vansdem: scene error: {e}", file=sys.stderr)
         return 2

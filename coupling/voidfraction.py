@@ -12,9 +12,10 @@ Methods (``coupling.void_fraction``):
 * ``smoothed``: the centred α_p, then an L2 projection with diffusion to P1,
   ∫ (φ ψ + L² ∇φ·∇ψ) = ∫ α_p ψ, which conserves ∫α_p (natural boundary conditions) and spreads a
   particle over about L (Lethe's and CFDEM's smoothing; L ≈ 2 d_p).  The momentum exchange goes
-  through the same operator (S, and the implicit drag's K and K·v_p), and with implicit drag the
-  particles see the cell mean of the equally smoothed velocity, so that cell-scale noise of the
-  particle count does not channel the flow.
+  through the same operator (S, and the implicit drag's K and K·v_p); the implicit drag acts on
+  the cell mean of the equally smoothed velocity, which the particles see with
+  ``particle_velocity = "cell-mean"``, so that cell-scale noise of the particle count does not
+  channel the flow.
 α_f is bounded below by ``alpha_min``; each cell-step where the bound binds is counted.
 """
 

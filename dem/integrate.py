@@ -10,6 +10,8 @@ External fluid forces enter through the kick: a constant part F_ext (pressure gr
 time m/β is far below dt stay stable:  v_new = (v + h (F + F_ext + β u)/m) / (1 + h β / m).
 A virtual (added) mass m_a, the -m_a dv/dt part of the virtual-mass force, joins m on the left:
 (m + m_a) dv/dt = F + F_ext + β (u - v) + m g.
+With external forces each kick also adds h v_new to ``v_sum``: the drag the particle felt over
+the kicks is then exactly β (Σh u - v_sum), the impulse the fluid must be given back.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ def _with_added_mass(m, m_a):
 
 @njit(cache=True, parallel=True)
 def kick(v, omega, F, T, mass, inertia, n, h, gravity, has_ext, ext_F, ext_T, beta, u_fluid,
-         added):
+         added, v_sum):
     for i in prange(n):
         inv_m = 1.0 / mass[i]
         inv_i = 1.0 / inertia[i]
@@ -38,6 +40,7 @@ def kick(v, omega, F, T, mass, inertia, n, h, gravity, has_ext, ext_F, ext_T, be
             for d in range(3):
                 v[i, d] = (v[i, d] + h * ((F[i, d] + ext_F[i, d] + beta[i] * u_fluid[i, d]) * inv_m
                                           + gf * gravity[d])) / (1.0 + a)
+                v_sum[i, d] += h * v[i, d]
                 omega[i, d] += h * (T[i, d] + ext_T[i, d]) * inv_i
         else:
             for d in range(3):
@@ -47,7 +50,7 @@ def kick(v, omega, F, T, mass, inertia, n, h, gravity, has_ext, ext_F, ext_T, be
 
 @njit(cache=True, parallel=True)
 def kick_drift(x, v, omega, F, T, mass, inertia, n, h, dt, gravity, has_ext, ext_F, ext_T, beta,
-               u_fluid, added, x_ref, limit2):
+               u_fluid, added, v_sum, x_ref, limit2):
     """:func:`kick` by h, then x += dt v, in one sweep over the particles; returns how many
     particles are now farther than sqrt(limit2) from x_ref (the positions of the last
     neighbour-list build)."""
@@ -63,6 +66,7 @@ def kick_drift(x, v, omega, F, T, mass, inertia, n, h, dt, gravity, has_ext, ext
             if has_ext:
                 v[i, d] = (v[i, d] + h * ((F[i, d] + ext_F[i, d] + beta[i] * u_fluid[i, d]) * inv_m
                                           + gf * gravity[d])) / (1.0 + h * beta[i] * inv_m)
+                v_sum[i, d] += h * v[i, d]
                 omega[i, d] += h * (T[i, d] + ext_T[i, d]) * inv_i
             else:
                 v[i, d] += h * (F[i, d] * inv_m + gravity[d])

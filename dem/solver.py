@@ -32,13 +32,16 @@ class External:
     """Per-particle fluid forces held constant over an ``advance`` call (rows follow the current
     particle order, see :attr:`DEMSolver.particles`): force and torque (N, N m), and a drag
     coefficient β (kg/s) with the fluid velocity u, applied implicitly as β (u - v); and an
-    added mass (kg, the virtual-mass force's -m_a dv/dt; None: none)."""
+    added mass (kg, the virtual-mass force's -m_a dv/dt; None: none).  ``advance`` sets
+    ``v_sum`` (rows in the particle order after the call): Σ h v over its kicks, so that the
+    drag each particle felt over the call is exactly β (t u - v_sum) (t: the time advanced)."""
 
     force: np.ndarray
     torque: np.ndarray
     beta: np.ndarray
     u: np.ndarray
     added_mass: np.ndarray | None = None
+    v_sum: np.ndarray | None = None
 
 
 @njit(cache=True)
@@ -69,7 +72,7 @@ def _remove_at_outlets(x, alive, n, outlets):
 def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, material, gid, alive, n,
              x_ref, half_skin2, start, nbr, hist, pairs, rolling, bounds, spill, Fs, Ts, geom,
              near, tstart, tlist, outlets, gravity, F, T, wfeat, whist, winfo, ended, records,
-             n_rec, has_ext, ext_F, ext_T, beta, u_fluid, added):
+             n_rec, has_ext, ext_F, ext_T, beta, u_fluid, added, v_sum):
     """Steps until done, or a rebuild is due (status 1: the step's kick and drift are done), or
     the record buffer may overflow (status 2, after a completed step)."""
     steps = 0
@@ -77,7 +80,7 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
     while steps < n_steps:
         if not resume:
             moved = kick_drift(x, v, omega, F, T, mass, inertia, n, 0.5 * dt, dt, gravity, has_ext,
-                               ext_F, ext_T, beta, u_fluid, added, x_ref, half_skin2)
+                               ext_F, ext_T, beta, u_fluid, added, v_sum, x_ref, half_skin2)
             gone = _remove_at_outlets(x, alive, n, outlets)
             if gone > 0 or moved > 0:
                 return steps, t, n_rec, n_over, REBUILD
@@ -93,7 +96,7 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
             if n_end > 0:
                 n_rec = collect_records(ended, near, records, n_rec)
         kick(v, omega, F, T, mass, inertia, n, 0.5 * dt, gravity, has_ext, ext_F, ext_T, beta,
-             u_fluid, added)
+             u_fluid, added, v_sum)
         steps += 1
         if n_rec + near.shape[0] * MAX_WALL_CONTACTS > records.shape[0]:
             return steps, t, n_rec, n_over, GROW_RECORDS
@@ -300,7 +303,7 @@ class DEMSolver:
             added = np.zeros(n) if external.added_mass is None else external.added_mass
             ext = (np.ascontiguousarray(external.force, float), np.ascontiguousarray(external.torque, float),
                    np.ascontiguousarray(external.beta, float), np.ascontiguousarray(external.u, float),
-                   np.ascontiguousarray(added, float))
+                   np.ascontiguousarray(added, float), np.zeros((n, 3)))
             for a, name in zip(ext, ("force", "torque", "beta", "u", "added_mass")):
                 if len(a) != n:
                     raise DEMError(f"external.{name}: {len(a)} rows for {n} particles")
@@ -308,7 +311,7 @@ class DEMSolver:
         if has_ext and order is not None:  # rows were re-sorted: the fluid forces follow
             ext = tuple(a[order] for a in ext)
         elif not has_ext:
-            ext = (self.F[:0], self.T[:0], np.zeros(0), self.F[:0], np.zeros(0))
+            ext = (self.F[:0], self.T[:0], np.zeros(0), self.F[:0], np.zeros(0), self.F[:0])
         if not self._forces_current:  # forces at the current positions for the first half kick
             self._compute_forces(dt)
         half_skin2 = (0.5 * self._skin) ** 2
@@ -332,6 +335,8 @@ class DEMSolver:
                 resume = True
             elif status == GROW_RECORDS:
                 self._reserve_records()
+        if has_ext:
+            external.v_sum = ext[5]
         self.step_count += n_steps
         self._forces_current = True
 

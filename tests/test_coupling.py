@@ -322,7 +322,7 @@ def _bed(comm, method, velocities, steps=25, drag="explicit", dt=2e-4):
                **{k: Slip() for k in ("xmin", "xmax", "ymin", "ymax")}}
         cfg = CouplingConfig(mode="two-way", forces=("drag:gidaspow", "pressure-gradient"),
                              void_fraction=method, frozen_particles=True, smoothing_length=2 * d,
-                             drag=drag)
+                             drag=drag, particle_velocity="cell-mean" if drag == "implicit" else "point")
         cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params, bnd, dem, cfg)
         probe = PointProbe(tm.mesh, [[W / 2, W / 2, 0.014], [W / 2, W / 2, 0.026]])
         for _ in range(steps):
@@ -461,12 +461,63 @@ def test_the_continuity_exchange_lets_a_dense_bed_settle_calmly(tmp_path):
 @pytest.mark.mpi
 def test_implicit_drag_takes_ten_times_the_explicit_limit(comm):
     """dt_f = 2 ms, 5-10x beyond the explicit source's limit: stable, Ergun within 3 % (the
-    particles see the cell-mean velocity here; measured -0.2 %, -0.4 %), and as the flow
-    settles the fluid's drag approaches the particles' (the imbalance is the step-to-step change
-    of u: 1.8e-5 after 8 steps, 2.7e-6 after 16)."""
+    particles see the cell-mean velocity here; measured -0.8 %, -1.2 % after 16 steps), and
+    the fluid is given the particles' drag to round-off (measured 4e-14)."""
     for err, balance in _bed(comm, "smoothed", (1e-3, 5e-2), steps=16, drag="implicit", dt=2e-3):
         assert abs(err) < 0.03
-        assert balance < 1e-5
+        assert balance < 1e-10
+
+
+def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4):
+    """1331 SiC spheres of 100 µm (9 % solids) moving at 0.3 m/s (± 0.1) through oil
+    of 0.05 Pa s at rest, drag alone, no gravity: m/β = 4e-5 s, so each fluid step of 1e-4 s
+    (2.5 relaxation times) nearly stops them.  Returns the momentum the fluid was given over
+    the run (its sources, integrated) and what the particles lost (Σ m Δv)."""
+    W, H, n_side, d = 0.002, 0.006, 11, 1e-4
+    tm = generators.load("closed-box", comm, lx=W, ly=W, lz=H, level=0)
+    rng = np.random.default_rng(3)
+    c = W / n_side * (np.arange(n_side) + 0.5)
+    X = np.stack(np.meshgrid(c, c, 0.002 + c), -1).reshape(-1, 3)
+    X += rng.uniform(-1, 1, X.shape) * 0.45 * (W / n_side - d)
+    ps = ParticleSet(len(X))
+    v0 = np.array([0.3, 0.0, 0.0]) + rng.normal(0, 0.1, X.shape)
+    ps.add(X, radius=d / 2, density=3200.0, v=v0)
+    mt = MaterialTable([Material("p", density=3200.0, poisson=0.25, youngs=1e6)],
+                       {("p", "p"): Interaction(0.5)})
+    dem = DEMSolver(ps, mt, pair_contacts=False)
+    params = FluidParams(density=900.0, viscosity=0.05, dt=dt, scheme="bdf1")
+    bnd = {"zmin": VelocityInlet(velocity=0.0), "zmax": Outlet(),
+           **{k: Slip() for k in ("xmin", "xmax", "ymin", "ymax")}}
+    cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params, bnd, dem,
+                         CouplingConfig(mode="two-way", forces=("drag:di-felice",), drag=drag,
+                                        void_fraction="sample-points", relaxation_limit=1e3))
+    p0 = (ps.view("mass")[:, None] * ps.view("v")).sum(axis=0)
+    fluid = np.zeros(3)
+    balance = []
+    for _ in range(steps):
+        cm.step(dt)
+        balance.append(cm.momentum_balance())
+        fluid += dt * cm.vf.source_integral()
+        if drag == "implicit":
+            fluid += dt * cm._paid  # the implicit term of this step's solve
+    if drag == "implicit":
+        fluid -= dt * cm._paid  # paid for a step the particles have not taken yet
+    assert np.all(ps.view("alive"))
+    lost = p0 - (ps.view("mass")[:, None] * ps.view("v")).sum(axis=0)
+    return fluid, lost, max(balance), float(np.abs(ps.view("v")).max())
+
+
+@pytest.mark.parametrize("drag", ["implicit", "explicit"])
+def test_stiff_particles_give_the_fluid_exactly_the_momentum_they_lose(comm, drag):
+    """Far beyond the particles' relaxation (dt_f = 2.5 m/β): what the fluid is given over
+    the run equals what the particles lose, to round-off, on 1 and 2 ranks; the particles
+    come to the fluid's velocity (stable).  The earlier schemes gave the fluid the drag at the
+    particles' velocity at the step's end, nearly the fluid's: 6.6 % of that momentum with the
+    implicit drag (β (v - u) with the fluid's new u), 7.1 % with the explicit source."""
+    fluid, lost, balance, vmax = _stiff_cloud_exchange(comm, drag)
+    assert np.linalg.norm(fluid - lost) < 1e-10 * np.linalg.norm(lost), (fluid, lost)
+    assert balance < 1e-10
+    assert vmax < 0.05  # from 0.3 m/s: every particle has let go of its momentum
 
 
 def test_an_explicit_source_refuses_a_fluid_step_beyond_the_drag_relaxation(comm):

@@ -110,3 +110,28 @@ def test_external_forces_follow_their_particles_through_rebuilds():
     assert np.array_equal(ps.view("gid")[order], np.sort(gid0))
     assert np.allclose(ps.view("v")[order], a[np.argsort(gid0)] * 200 * 1e-5, rtol=1e-12,
                        atol=1e-15)
+
+
+def test_v_sum_gives_the_drag_impulse_each_particle_felt_through_rebuilds():
+    """Held force, gravity and a stiff drag (m/β = 2e-5 s, 50 steps of 1e-5 s) with rebuilds
+    re-sorting the rows: per particle, m Δv = t (F + m g) + β (t u - v_sum) to round-off, i.e.
+    β (t u - v_sum) is exactly the momentum the fluid gave it (what the coupling returns)."""
+    rng = np.random.default_rng(2)
+    ps = ParticleSet()
+    ps.add(rng.uniform(0, 1e-2, (40, 3)), radius=1e-4, density=2500,
+           v=rng.normal(0, 0.5, (40, 3)))
+    s = DEMSolver(ps, MT, skin=1e-7, pair_contacts=False, gravity=(0, 0, -9.81))
+    gid0, v0, m = ps.view("gid").copy(), ps.view("v").copy(), ps.view("mass").copy()
+    F, u = m[:, None] * rng.normal(0, 3.0, (40, 3)), rng.normal(0, 1.0, (40, 3))
+    beta = m / 2e-5 * rng.uniform(0.5, 2.0, 40)
+    ext = External(F, np.zeros((40, 3)), beta, u)
+    t = 50 * 1e-5
+    s.advance(50, 1e-5, ext, force=True)
+    assert s.rebuilds > 2
+    row = np.argsort(ps.view("gid"))  # current rows in gid order
+    k = np.argsort(gid0)              # initial rows in gid order
+    drag = beta[k, None] * (t * u[k] - ext.v_sum[row])
+    lhs = m[k, None] * (ps.view("v")[row] - v0[k])
+    rhs = t * (F[k] + m[k, None] * np.array([0, 0, -9.81])) + drag
+    assert np.allclose(lhs, rhs, rtol=0, atol=1e-12 * np.abs(m[k, None] * u[k]).max())
+    assert np.abs(drag).max() > 0.5 * np.abs(lhs).max()  # the drag carries the change

@@ -235,3 +235,27 @@ forces = ["drag:schiller-naumann", "pressure-gradient"]
     assert s["particles_removed"] > 0.2 * s["inserted"]
     assert s["particles"] + s["particles_removed"] == s["inserted"]
     assert s["vz_mean"] == pytest.approx(0.2, rel=0.01)  # neutrally buoyant: with the liquid
+
+
+def test_sweep_jobs_run_cases_side_by_side_and_name_the_one_that_failed(tmp_path):
+    """``vansdem sweep --jobs 2``' runner: two short settling runs as separate processes, each
+    with its summary and log; a case whose scene is wrong fails with its name and the log's end,
+    after the others have run."""
+    from coupling.errors import CouplingError
+    from coupling.sweep import run_in_processes
+
+    text = open(os.path.join(ROOT, "scenes", "settling_sphere.toml")).read()
+    text = text.replace("end_time = 0.1", "end_time = 0.01")
+    runs = []
+    for name, t in (("a", text), ("b", text.replace("viscosity = 0.01", "viscosity = 0.02")),
+                    ("bad", text.replace("viscosity = 0.01", "viscosity = -1.0"))):
+        d = tmp_path / name
+        d.mkdir()
+        runs.append((name, write(str(d), t, "case.toml"), str(d), None))
+    said = []
+    with pytest.raises(CouplingError, match=r"case bad \(exit [1-9]\):\n(.|\n)*viscosity"):
+        run_in_processes(runs, 2, said.append)
+    va, vb = (json.load(open(tmp_path / n / "summary.json"))["vz_mean"] for n in "ab")
+    assert va < vb < 0  # the more viscous liquid lets the sphere fall more slowly
+    assert (tmp_path / "a" / "scene.toml").read_text() == text
+    assert sum("started" in m for m in said) == 3 and sum("finished" in m for m in said) == 2
