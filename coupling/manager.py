@@ -84,8 +84,8 @@ class CouplingConfig:
     """``[coupling]`` of a scene.  ``sub_steps``: DEM steps per fluid step (0: as few as the DEM
     time-step limit allows).  ``frozen_particles``: particles held in place (fixed beds); they
     still feel, and in two-way pass on, the fluid forces.  ``relaxation_limit``: the largest
-    dt_f β_cell/(ρ α_f) allowed for the explicit momentum source (above about 2 the exchange
-    oscillates); ``alpha_min``: lower bound of α_f.  ``drag``: how the fluid sees the particle
+    dt_f c_cell/(ρ α_f) allowed for the explicit momentum source (c: the drag impulse per unit
+    slip over the step, β for slow particles; above 1-2 the exchange oscillates); ``alpha_min``: lower bound of α_f.  ``drag``: how the fluid sees the particle
     drag: ``explicit`` (the source holds the mean forces the particles felt over the step:
     ∫S = -ΣF to round-off, stable for dt_f below the relaxation limit) or ``implicit`` (the
     fluid solve holds c (v_p - u) with its new u, c the particle's drag impulse per unit slip
@@ -93,7 +93,10 @@ class CouplingConfig:
     take that drag and the fluid the difference to the drag they actually felt, explicitly:
     no step limit, and the exchange conserves momentum to round-off; the particles see the
     cell-mean u that c (v_p - u) acts on, the difference to u at their centres goes with the
-    rest).  ``particle_velocity``: the fluid velocity a particle sees, ``point`` (at its centre)
+    rest).  ``implicit_threshold`` (implicit drag only): 0 puts all of c into the solve; R > 0
+    only the share that keeps the explicit rest's dt_f K/(ρ α_f) at most R at each particle
+    (the implicit term couples the velocity over a cell, or the smoothing length; the explicit
+    source the force, so the implicit share is kept to what stability needs).  ``particle_velocity``: the fluid velocity a particle sees, ``point`` (at its centre)
     or ``cell-mean`` (the mean over the cells its volume is in, smoothed like α_f with
     ``smoothed``: the velocity the implicit drag acts on; a dense bed on cells of a few particle
     diameters needs it, see README).  ``spinup_time``: the fluid alone is
@@ -136,6 +139,7 @@ class CouplingConfig:
     exchange: str = "held"
     coarse_graining: float = 1.0
     particle_velocity: str = "point"
+    implicit_threshold: float = 0.0
 
     def __post_init__(self):
         _req(self.mode in MODES, "mode", self.mode, f"one of {list(MODES)}")
@@ -151,6 +155,8 @@ class CouplingConfig:
         _req(self.dispersion in DISPERSION, "dispersion", self.dispersion,
              f"one of {list(DISPERSION)}")
         _req(self.exchange in EXCHANGES, "exchange", self.exchange, f"one of {list(EXCHANGES)}")
+        _req(self.implicit_threshold >= 0, "implicit_threshold", self.implicit_threshold,
+             "must be >= 0 (0: all of the drag implicit)")
         _req(self.particle_velocity in PARTICLE_VELOCITY, "particle_velocity",
              self.particle_velocity, f"one of {list(PARTICLE_VELOCITY)}")
         _req(self.coarse_graining >= 1, "coarse_graining", self.coarse_graining,
@@ -505,6 +511,7 @@ class CouplingManager:
                 self.vf.update_source(rest)
                 c = self._drag_coefficient(beta, beta_seen, ps.mass[:m] + added, eps, N, dt_p,
                                            dt_f, respond)
+                c = self._implicit_share(c, cells, dt_f)
                 self._c_by_gid[ps.gid[:m]] = c
                 self.vf.update_drag(c, ps.v[:m])
                 self.last_source_integral = (self.vf.source_integral() + rest[alive].sum(axis=0)
@@ -512,7 +519,8 @@ class CouplingManager:
             else:
                 self.vf.update_source(f_p)
                 self.last_source_integral = self.vf.source_integral()
-                self._check_relaxation(beta, dt_f)
+                self._check_relaxation(self._drag_coefficient(
+                    beta, beta_seen, ps.mass[:m] + added, eps, N, dt_p, dt_f, respond), dt_f)
             T.source += time.perf_counter() - t5
         t6 = time.perf_counter()
         its = 0 if self.fluid.params.steady else self.fluid.step(dt_f)
@@ -560,18 +568,50 @@ class CouplingManager:
         ratio = continuity_gain(alpha, False) / continuity_gain(alpha, self._pressure_force)
         return beta * (1 - ratio * (1 - felt))
 
-    def _check_relaxation(self, beta, dt_f) -> None:
+    def _implicit_share(self, c, cells, dt_f) -> np.ndarray:
+        """c, less what the explicit source can carry (``implicit_threshold`` R > 0): with
+        dt_f K_c/(ρ α_f) = r at the particle (K_c the density of c, smoothed like α_f with
+        ``smoothed``), the implicit term keeps c (1 - R/r) where r > R, nothing elsewhere.  Records
+        the largest r as the relaxation number (collective)."""
+        R = self.config.implicit_threshold
+        if R <= 0:
+            return c
+        vf, ps = self.vf, self.dem.particles
+        m = ps.n
+        r = np.zeros(m)
+        if self.config.void_fraction == "smoothed":
+            vf.smoothed_drag_density(c)
+            mine = np.flatnonzero(cells >= 0)
+            if len(mine):
+                x, cl = ps.x[mine], cells[mine].astype(np.int32)
+                k = np.asarray(vf.K_s.eval(x, cl)).ravel()
+                r[mine] = dt_f * k / (self.rho * np.asarray(vf.alpha.eval(x, cl)).ravel())
+        elif len(vf.rows):
+            vf._set_drag_density(c)
+            rc = dt_f * vf.K.x.array[vf._dof] / (self.rho * vf.alpha.x.array[vf._dof])
+            r = np.bincount(vf.rows, weights=vf.weights * rc[vf.cells], minlength=m)
+        r = self._allsum(r)
+        self.last_relaxation = float(r.max(initial=0.0))
+        self.max_relaxation = max(self.max_relaxation, self.last_relaxation)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return c * np.where(r > R, 1 - R / r, 0.0)
+
+    def _check_relaxation(self, c, dt_f) -> None:
         """The momentum source is explicit: refuse a fluid step much longer than the fluid's
-        relaxation time ρ α_f V_c / Σβ in the most loaded cell (with ``smoothed``, ρ α_f / K
-        at the worst node of the smoothed drag density K, which is what the fluid feels)."""
+        relaxation time ρ α_f V_c / Σc in the most loaded cell (with ``smoothed``, ρ α_f / K
+        at the worst node of the smoothed density K of c, which is what the fluid feels).  c
+        (:meth:`_drag_coefficient`) is how the drag impulse of the step answers the fluid's
+        velocity: β for particles slower than the step, m/dt_f for those that relax within it,
+        so that the number stays below the cell's particle-to-fluid mass ratio.  For one
+        particle in one cell the exchange is stable below 1 + exp(-dt_f β/m)."""
         vf = self.vf
         if self.config.void_fraction == "smoothed":  # the fluid sees the smoothed β density
-            K = vf.smoothed_drag_density(beta)       # (collective)
+            K = vf.smoothed_drag_density(c)          # (collective)
             worst = float(np.max(dt_f * K / (self.rho * vf.alpha.x.array), initial=0.0))
         elif len(vf.rows) == 0:
             worst = 0.0
         else:
-            b = np.bincount(vf.cells, weights=vf.weights * beta[vf.rows], minlength=self.loc.n_owned)
+            b = np.bincount(vf.cells, weights=vf.weights * c[vf.rows], minlength=self.loc.n_owned)
             worst = float(np.max(dt_f * b / (self.rho * vf.alpha.x.array[vf._dof] * vf.volume)))
         worst = self.comm.allreduce(worst, op=dx.MPI.MAX)
         self.last_relaxation = worst
@@ -579,7 +619,7 @@ class CouplingManager:
         if worst > self.config.relaxation_limit:
             raise CouplingError(
                 f"fluid.dt = {dt_f:.4g} s: the particle drag relaxes the fluid in "
-                f"{dt_f / worst:.3g} s in the most loaded cell (dt_f β/(ρ α V) = {worst:.3g} > "
+                f"{dt_f / worst:.3g} s in the most loaded cell (dt_f c/(ρ α V) = {worst:.3g} > "
                 f"coupling.relaxation_limit = {self.config.relaxation_limit}); the explicit "
                 "momentum source would oscillate: use a smaller fluid.dt, or coupling.drag = "
                 "'implicit'")
