@@ -364,9 +364,11 @@ def _bed_benchmark():
 def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     """scenes/fluidised_bed.toml (3840 glass spheres of 0.5 mm in a 1 cm column, U = 0.3 u_t,
     four-way, the continuity exchange, 3 s): over the last second the bed's voidage (from its
-    height) within 5 % of Richardson-Zaki's 0.760 (measured 0.741, -2.5 %) and the pressure
-    drop over the bed, less the hydrostatic part, within 2 % of its buoyant weight: measured
-    -2.1 %, so that criterion is reported as an expected failure while it is missed.  With the
+    height) within 5 % of Richardson-Zaki's 0.760 (measured 0.741, -2.5 %, in the benchmark's
+    run at U = 0.3 u_t exactly) and the pressure drop over the bed, less the hydrostatic part,
+    within 2 % of its buoyant weight: the benchmark's run reads -2.1 %, this test's inlet
+    (5.084e-3 m/s, a realisation apart) passed, so the criterion sits on its edge; it is
+    reported as an expected failure when missed.  With the
     exchange that conserves momentum the particles take 94 % of their buoyant weight from the
     fluid (the rest from the distributor); the earlier, non-conservative implicit drag gave
     +1.4 % (voidage 0.760).  Not asserted: the core (the middle half of the height) is denser,
