@@ -506,11 +506,11 @@ class CouplingManager:
             f_p = to_fluid + beta[:, None] * (u_drag - v_mean)
             alive = ps.alive[:m]
             self.last_force_sum = f_p[alive].sum(axis=0)
+            c = self._drag_coefficient(beta, beta_seen, ps.mass[:m] + added, eps, N, dt_p, dt_f,
+                                       respond)
             if self.implicit:  # the last solve paid `prepaid`; the rest goes explicitly
                 rest = f_p - prepaid
                 self.vf.update_source(rest)
-                c = self._drag_coefficient(beta, beta_seen, ps.mass[:m] + added, eps, N, dt_p,
-                                           dt_f, respond)
                 c = self._implicit_share(c, cells, dt_f)
                 self._c_by_gid[ps.gid[:m]] = c
                 self.vf.update_drag(c, ps.v[:m])
@@ -519,8 +519,7 @@ class CouplingManager:
             else:
                 self.vf.update_source(f_p)
                 self.last_source_integral = self.vf.source_integral()
-                self._check_relaxation(self._drag_coefficient(
-                    beta, beta_seen, ps.mass[:m] + added, eps, N, dt_p, dt_f, respond), dt_f)
+                self._check_relaxation(c, dt_f)
             T.source += time.perf_counter() - t5
         t6 = time.perf_counter()
         its = 0 if self.fluid.params.steady else self.fluid.step(dt_f)
