@@ -39,6 +39,15 @@ DISPERSION = ("none", "random-walk")
 PARTICLE_VELOCITY = ("point", "cell-mean")
 
 
+def _grown(a: np.ndarray, size: int, fill) -> np.ndarray:
+    """``a`` if it holds ``size`` entries, else a copy at least twice as long padded with fill."""
+    if len(a) >= size:
+        return a
+    out = np.full(max(size, 2 * len(a)), fill, dtype=a.dtype)
+    out[: len(a)] = a
+    return out
+
+
 def _req(ok, key, value, allowed):
     if not ok:
         raise CouplingError(f"{key} = {value!r}: {allowed}")
@@ -85,8 +94,9 @@ class CouplingConfig:
     time-step limit allows).  ``frozen_particles``: particles held in place (fixed beds); they
     still feel, and in two-way pass on, the fluid forces.  ``relaxation_limit``: the largest
     dt_f c_cell/(ρ α_f) allowed for the explicit momentum source (c: the drag impulse per unit
-    slip over the step, β for slow particles; above 1-2 the exchange oscillates); ``alpha_min``: lower bound of α_f.  ``drag``: how the fluid sees the particle
-    drag: ``explicit`` (the source holds the mean forces the particles felt over the step:
+    slip over the step, β for slow particles; above 1-2 the exchange oscillates);
+    ``alpha_min``: lower bound of α_f.  ``drag``: how the fluid sees the particle drag:
+    ``explicit`` (the source holds the mean forces the particles felt over the step:
     ∫S = -ΣF to round-off, stable for dt_f below the relaxation limit) or ``implicit`` (the
     fluid solve holds c (v_p - u) with its new u, c the particle's drag impulse per unit slip
     over the next step (:meth:`CouplingManager._drag_coefficient`); the next step's particles
@@ -96,8 +106,9 @@ class CouplingConfig:
     rest).  ``implicit_threshold`` (implicit drag only): 0 puts all of c into the solve; R > 0
     only the share that keeps the explicit rest's dt_f K/(ρ α_f) at most R at each particle
     (the implicit term couples the velocity over a cell, or the smoothing length; the explicit
-    source the force, so the implicit share is kept to what stability needs).  ``particle_velocity``: the fluid velocity a particle sees, ``point`` (at its centre)
-    or ``cell-mean`` (the mean over the cells its volume is in, smoothed like α_f with
+    source the force, so the implicit share is kept to what stability needs).
+    ``particle_velocity``: the fluid velocity a particle sees, ``point`` (at its centre) or
+    ``cell-mean`` (the mean over the cells its volume is in, smoothed like α_f with
     ``smoothed``: the velocity the implicit drag acts on; a dense bed on cells of a few particle
     diameters needs it, see README).  ``spinup_time``: the fluid alone is
     advanced that long (steps of ``spinup_dt``, default the fluid's dt) before the particles
@@ -241,7 +252,8 @@ class CouplingManager:
         if self.implicit:  # what the implicit drag gives the fluid
             u = ufl.split(self.fluid.w)[0]
             self._drag_forms = [dx.form((KU[i] - K * u[i]) * ufl.dx) for i in range(3)]
-        self._cell_mean = self.two_way and (self.implicit or config.particle_velocity == "cell-mean")
+        self._cell_mean = self.two_way and (self.implicit
+                                            or config.particle_velocity == "cell-mean")
         if self._cell_mean and config.void_fraction == "smoothed":  # the smoothed velocity
             self._u_smooth = dx.dolfinx.fem.Function(self.vf.source_s.function_space)
         self.setup_s = time.perf_counter() - t0
@@ -280,10 +292,7 @@ class CouplingManager:
         ps = self.dem.particles
         n = ps.n
         gid = ps.gid[:n]
-        if len(self._cell_by_gid) < ps.next_gid:
-            grown = np.full(max(ps.next_gid, 2 * len(self._cell_by_gid)), -1, dtype=np.int64)
-            grown[: len(self._cell_by_gid)] = self._cell_by_gid
-            self._cell_by_gid = grown
+        self._cell_by_gid = _grown(self._cell_by_gid, ps.next_gid, -1)
         cells = self.loc.update(ps.x[:n], self._cell_by_gid[gid], shared=True)
         cells[~ps.alive[:n]] = -1
         cells = self.loc.claim(cells)
@@ -537,10 +546,7 @@ class CouplingManager:
         already given the fluid for the coming step (c of that solve, u as sampled now, v the
         velocities it saw); records how far the particles' sum is from the assembled term."""
         ps = self.dem.particles
-        if len(self._c_by_gid) < ps.next_gid:
-            grown = np.zeros(max(ps.next_gid, 2 * len(self._c_by_gid)))
-            grown[: len(self._c_by_gid)] = self._c_by_gid
-            self._c_by_gid = grown
+        self._c_by_gid = _grown(self._c_by_gid, ps.next_gid, 0.0)
         c = np.where(inside, self._c_by_gid[ps.gid[:n]], 0.0)  # inserted ones: 0
         prepaid = c[:, None] * (u - ps.v[:n])
         self._prepay_residual = self._paid + prepaid.sum(axis=0)
@@ -578,22 +584,30 @@ class CouplingManager:
         vf, ps = self.vf, self.dem.particles
         m = ps.n
         r = np.zeros(m)
-        if self.config.void_fraction == "smoothed":
-            vf.smoothed_drag_density(c)
+        field = self._relaxation_numbers(c, dt_f)
+        if self.config.void_fraction == "smoothed":  # K_s and α_f at the particle
             mine = np.flatnonzero(cells >= 0)
             if len(mine):
                 x, cl = ps.x[mine], cells[mine].astype(np.int32)
                 k = np.asarray(vf.K_s.eval(x, cl)).ravel()
                 r[mine] = dt_f * k / (self.rho * np.asarray(vf.alpha.eval(x, cl)).ravel())
         elif len(vf.rows):
-            vf._set_drag_density(c)
-            rc = dt_f * vf.K.x.array[vf._dof] / (self.rho * vf.alpha.x.array[vf._dof])
-            r = np.bincount(vf.rows, weights=vf.weights * rc[vf.cells], minlength=m)
+            r = np.bincount(vf.rows, weights=vf.weights * field[vf.cells], minlength=m)
         r = self._allsum(r)
         self.last_relaxation = float(r.max(initial=0.0))
         self.max_relaxation = max(self.max_relaxation, self.last_relaxation)
         with np.errstate(divide="ignore", invalid="ignore"):
             return c * np.where(r > R, 1 - R / r, 0.0)
+
+    def _relaxation_numbers(self, c, dt_f) -> np.ndarray:
+        """dt_f K/(ρ α_f), K the density of c (kg/(m³ s)), where the fluid feels it: per owned
+        cell, or per P1 node of the smoothed density with ``smoothed`` (collective); sets the
+        void fraction's K (and K_s)."""
+        vf = self.vf
+        if self.config.void_fraction == "smoothed":
+            return dt_f * vf.smoothed_drag_density(c) / (self.rho * vf.alpha.x.array)
+        vf._set_drag_density(c)
+        return dt_f * vf.K.x.array[vf._dof] / (self.rho * vf.alpha.x.array[vf._dof])
 
     def _check_relaxation(self, c, dt_f) -> None:
         """The momentum source is explicit: refuse a fluid step much longer than the fluid's
@@ -603,15 +617,7 @@ class CouplingManager:
         velocity: β for particles slower than the step, m/dt_f for those that relax within it,
         so that the number stays below the cell's particle-to-fluid mass ratio.  For one
         particle in one cell the exchange is stable below 1 + exp(-dt_f β/m)."""
-        vf = self.vf
-        if self.config.void_fraction == "smoothed":  # the fluid sees the smoothed β density
-            K = vf.smoothed_drag_density(c)          # (collective)
-            worst = float(np.max(dt_f * K / (self.rho * vf.alpha.x.array), initial=0.0))
-        elif len(vf.rows) == 0:
-            worst = 0.0
-        else:
-            b = np.bincount(vf.cells, weights=vf.weights * c[vf.rows], minlength=self.loc.n_owned)
-            worst = float(np.max(dt_f * b / (self.rho * vf.alpha.x.array[vf._dof] * vf.volume)))
+        worst = float(np.max(self._relaxation_numbers(c, dt_f), initial=0.0))
         worst = self.comm.allreduce(worst, op=dx.MPI.MAX)
         self.last_relaxation = worst
         self.max_relaxation = max(self.max_relaxation, worst)
