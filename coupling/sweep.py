@@ -13,7 +13,7 @@ A sweep file names a base scene and its cases, each a set of changes to the base
 
 Each case runs into ``OUTPUT/<case>`` (``OUTPUT`` = ``results/<name>`` or ``-o``) with its own
 scene copy.  The sweep is resumable: a case whose directory holds a ``summary.json`` for the same
-scene text is skipped; one with a checkpoint of the same scene continues from it.  ``--jobs N``
+scene (its name aside) is skipped; one with a checkpoint of the same scene continues from it.  ``--jobs N``
 runs N cases at a time, each as its own one-rank process (log in ``OUTPUT/<case>/run.log``,
 ``NUMBA_NUM_THREADS`` = cores / N unless set): the cases are independent, so N single-rank runs
 use N cores better than one N-rank run, whose replicated DEM does not scale.
@@ -26,6 +26,7 @@ import os
 import re
 import subprocess
 import sys
+import threading
 import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -90,20 +91,37 @@ def dump_toml(data: dict) -> str:
 
 def apply_changes(base: dict, changes: dict, where: str) -> dict:
     """A deep copy of ``base`` with each dotted key of ``changes`` set (the key must exist, so
-    that a typo cannot silently add an unused setting)."""
+    that a typo cannot silently add an unused setting).  In an array of tables a part is an index
+    or ``*`` (every entry): ``"particles.insert.*.rate"``."""
     import copy
 
     d = copy.deepcopy(base)
     for key, value in changes.items():
         parts = key.split(".")
-        node = d
-        for i, p in enumerate(parts[:-1]):
-            if not isinstance(node, dict) or p not in node:
-                raise SceneError(f"{where}.set.{key}: the base scene has no {'.'.join(parts[:i + 1])}")
-            node = node[p]
-        if not isinstance(node, dict) or parts[-1] not in node:
-            raise SceneError(f"{where}.set.{key}: the base scene has no such key")
-        node[parts[-1]] = value
+
+        def put(node, i):
+            p, here = parts[i], ".".join(parts[:i + 1])
+            if isinstance(node, list):
+                if p == "*":
+                    targets = node
+                elif p.isdigit() and int(p) < len(node):
+                    targets = [node[int(p)]]
+                else:
+                    raise SceneError(f"{where}.set.{key}: {'.'.join(parts[:i]) or 'the scene'} is an "
+                                     f"array of {len(node)}; {p!r} is not an index below {len(node)} or '*'")
+            elif isinstance(node, dict) and p in node:
+                if i == len(parts) - 1:
+                    node[p] = value
+                    return
+                targets = [node[p]]
+            else:
+                raise SceneError(f"{where}.set.{key}: the base scene has no {here}")
+            if i == len(parts) - 1:
+                raise SceneError(f"{where}.set.{key}: {here} is an array entry, not a key")
+            for t in targets:
+                put(t, i + 1)
+
+        put(d, 0)
     return d
 
 
@@ -157,13 +175,23 @@ def case_texts(name: str, base: dict, cases) -> dict:
     return texts
 
 
-def _finished(d: str, text: str) -> bool:
+def _same_scene(d: str, text: str) -> bool:
+    """Whether ``d/scene.toml`` is the scene ``text`` but for its name (which does not change a
+    run, so that a case may be taken over from another sweep's run of the same scene)."""
+    def unnamed(t):
+        data = tomllib.loads(t)
+        data.get("scene", {}).pop("name", None)
+        return data
+
     try:
         with open(os.path.join(d, "scene.toml")) as f:
-            same = f.read() == text
-    except OSError:
+            return unnamed(f.read()) == unnamed(text)
+    except (OSError, tomllib.TOMLDecodeError):
         return False
-    return same and os.path.exists(os.path.join(d, "summary.json"))
+
+
+def _finished(d: str, text: str) -> bool:
+    return _same_scene(d, text) and os.path.exists(os.path.join(d, "summary.json"))
 
 
 def run_in_processes(runs, jobs: int, log=print) -> None:
@@ -175,16 +203,21 @@ def run_in_processes(runs, jobs: int, log=print) -> None:
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
     env.setdefault("NUMBA_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // jobs)))
     env.setdefault("OMP_NUM_THREADS", "1")
+    lock = threading.Lock()
+
+    def say(msg):
+        with lock:  # one whole line per message from the pool's threads
+            log(msg)
 
     def one(run):
         name, spath, d, restart = run
         cmd = [sys.executable, "-m", "coupling", "run", spath, "-o", d]
         if restart:
             cmd += ["--restart", restart]
-        log(f"[vansdem] sweep: case {name} started (log {os.path.join(d, 'run.log')})")
+        say(f"[vansdem] sweep: case {name} started (log {os.path.join(d, 'run.log')})")
         with open(os.path.join(d, "run.log"), "w") as f:
             rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
-        log(f"[vansdem] sweep: case {name} " + ("finished" if rc == 0 else f"failed (exit {rc})"))
+        say(f"[vansdem] sweep: case {name} " + ("finished" if rc == 0 else f"failed (exit {rc})"))
         return rc
 
     with ThreadPoolExecutor(max_workers=jobs) as pool:
@@ -223,9 +256,8 @@ def run_sweep(path: str, output: str | None = None, comm=None, log=print, jobs: 
             continue
         ck = os.path.join(d, "checkpoint")
         restart = None
-        if os.path.exists(os.path.join(ck, "manifest.json")) and os.path.exists(os.path.join(d, "scene.toml")):
-            with open(os.path.join(d, "scene.toml")) as f:
-                restart = ck if f.read() == texts[c.name] else None
+        if os.path.exists(os.path.join(ck, "manifest.json")) and _same_scene(d, texts[c.name]):
+            restart = ck
         spath = os.path.join(d, "case.toml")
         if comm.rank == 0:
             os.makedirs(d, exist_ok=True)

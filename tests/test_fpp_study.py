@@ -14,7 +14,7 @@ from coupling import cli
 from coupling import postprocess as pp
 from coupling.coupled_run import _outlet, _plane_or_cylinder
 from coupling.scene import SceneError
-from coupling.sweep import case_texts, dump_toml, load_sweep
+from coupling.sweep import Case, _finished, apply_changes, case_texts, dump_toml, load_sweep
 from dem.io import save_records, write_vtk
 from dem.particles import ParticleSet
 from dem.walls import RECORD_COLUMNS, read_gmsh
@@ -202,6 +202,33 @@ def test_sweep_errors_name_the_key(tmp_path):
     sw.write_text('[sweep]\nname = "t"\nbase = "nope.toml"\n[[case]]\nname = "a"\n')
     with pytest.raises(SceneError, match="sweep.base"):
         load_sweep(str(sw))
+
+
+def test_sweep_sets_array_entries_and_takes_over_a_run_of_the_same_scene(tmp_path):
+    """``particles.insert.*.rate`` sets every inserter's rate, ``.1.`` one of them; a bad index
+    is named; a finished run whose scene differs only in its name counts as finished."""
+    import tomllib
+
+    base = tomllib.load(open(SMOKE, "rb"))
+    n = len(base["particles"]["insert"])
+    d = apply_changes(base, {"particles.insert.*.rate": 7.0, "particles.insert.1.seed": 9}, "c")
+    assert [i["rate"] for i in d["particles"]["insert"]] == [7.0] * n
+    assert [i["seed"] for i in d["particles"]["insert"]][1] == 9
+    assert d["particles"]["insert"][0]["seed"] == base["particles"]["insert"][0]["seed"]
+    with pytest.raises(SceneError, match=rf"particles.insert.{n}.rate.*array of {n}"):
+        apply_changes(base, {f"particles.insert.{n}.rate": 1.0}, "c")
+    with pytest.raises(SceneError, match="particles.insert.0.ratee"):
+        apply_changes(base, {"particles.insert.0.ratee": 1.0}, "c")
+    with pytest.raises(SceneError, match="array entry"):
+        apply_changes(base, {"particles.insert.0": 1.0}, "c")
+    texts = case_texts("a", base, [Case("x", {"particles.insert.*.rate": 7.0})])
+    other = case_texts("b", base, [Case("y", {"particles.insert.*.rate": 7.0})])["y"]
+    changed = case_texts("b", base, [Case("y", {"particles.insert.*.rate": 8.0})])["y"]
+    (tmp_path / "scene.toml").write_text(other)
+    (tmp_path / "summary.json").write_text("{}")
+    assert _finished(str(tmp_path), texts["x"])
+    (tmp_path / "scene.toml").write_text(changed)
+    assert not _finished(str(tmp_path), texts["x"])
 
 
 def test_scene_dump_reads_back_equal():
