@@ -27,9 +27,12 @@ from dem.solver import External
 from fem_fluid import _dolfinx as dx
 
 from . import forces as F_
+from .bygid import grown
 from .dispersion import RandomWalk
 from .errors import CouplingError
 from .fields import FluidFields
+from .forces.basset import BassetHistory
+from .forces.basset import coefficient as basset_coefficient
 from .forces.kernel import evaluate
 from .locate import Locator
 from .voidfraction import METHODS, VoidFraction
@@ -37,15 +40,6 @@ from .voidfraction import METHODS, VoidFraction
 MODES = ("one-way", "two-way", "four-way")
 DISPERSION = ("none", "random-walk")
 PARTICLE_VELOCITY = ("point", "cell-mean")
-
-
-def _grown(a: np.ndarray, size: int, fill) -> np.ndarray:
-    """``a`` if it holds ``size`` entries, else a copy at least twice as long padded with fill."""
-    if len(a) >= size:
-        return a
-    out = np.full(max(size, 2 * len(a)), fill, dtype=a.dtype)
-    out[: len(a)] = a
-    return out
 
 
 def _req(ok, key, value, allowed):
@@ -131,7 +125,9 @@ class CouplingConfig:
     the l³ particles at the parcel's slip, so a parcel relaxes and settles as one real particle
     does (Radl et al. 2011, as CFDEMcoupling's cg); volume forces need no factor; the contacts
     are the parcels' own with the real material (Bierwisch et al. 2009: Hertz with unchanged
-    material parameters keeps the energy density)."""
+    material parameters keeps the energy density).  ``basset_steps``: how many fluid steps
+    of slip the Basset force keeps (with ``basset`` in the forces); the older history is a sum
+    of exponentials (:mod:`coupling.forces.basset`; memory 24 (M + 29) bytes per particle)."""
 
     mode: str = "two-way"
     forces: tuple = ("drag:di-felice", "pressure-gradient")
@@ -151,6 +147,7 @@ class CouplingConfig:
     coarse_graining: float = 1.0
     particle_velocity: str = "point"
     implicit_threshold: float = 0.0
+    basset_steps: int = 10
 
     def __post_init__(self):
         _req(self.mode in MODES, "mode", self.mode, f"one of {list(MODES)}")
@@ -170,6 +167,8 @@ class CouplingConfig:
              "must be >= 0 (0: all of the drag implicit)")
         _req(self.particle_velocity in PARTICLE_VELOCITY, "particle_velocity",
              self.particle_velocity, f"one of {list(PARTICLE_VELOCITY)}")
+        _req(self.basset_steps >= 1, "basset_steps", self.basset_steps,
+             "must be >= 1 (fluid steps of slip the Basset force keeps before its exponential tail)")
         _req(self.coarse_graining >= 1, "coarse_graining", self.coarse_graining,
              "must be >= 1 (parcel diameter / real particle diameter; 1: no coarse graining)")
         known = F_.names()
@@ -271,6 +270,7 @@ class CouplingManager:
                                   bool(self.flags[F_.SAFFMAN] or self.flags[F_.MAGNUS]
                                        or self.flags[F_.TORQUE]),
                                   k_eps=self.walk is not None, accel=bool(self.flags[F_.VMASS]))
+        self.basset = BassetHistory(config.basset_steps) if self.flags[F_.BASSET] else None
         self._cell_by_gid = np.full(0, -1, dtype=np.int64)
         self._c_by_gid = np.zeros(0)  # implicit drag: each particle's c of the last solve
         self._paid = np.zeros(3)  # ... and what that solve's implicit drag gave the fluid
@@ -292,7 +292,7 @@ class CouplingManager:
         ps = self.dem.particles
         n = ps.n
         gid = ps.gid[:n]
-        self._cell_by_gid = _grown(self._cell_by_gid, ps.next_gid, -1)
+        self._cell_by_gid = grown(self._cell_by_gid, ps.next_gid, -1)
         cells = self.loc.update(ps.x[:n], self._cell_by_gid[gid], shared=True)
         cells[~ps.alive[:n]] = -1
         cells = self.loc.claim(cells)
@@ -331,7 +331,7 @@ class CouplingManager:
         if self.walk is not None:
             buf[mine, ke_col:acc_col] = self.fields.k_eps(ps.x[mine], cells[mine])
         if vmass:
-            buf[mine, acc_col:] = self.fields.acceleration(cells[mine])
+            buf[mine, acc_col:um_col] = self.fields.acceleration(cells[mine])
         if self.two_way:
             a = self.vf.alpha
             if self.config.void_fraction == "smoothed":
@@ -451,6 +451,7 @@ class CouplingManager:
             beta[out] = added[out] = 0.0
             Fh[out] = Th[out] = to_fluid[out] = 0.0
             self.outside += int(np.count_nonzero(out & ps.alive[:n]))
+        basset = self._basset(u, inside, dt_f) if self.basset is not None and n else None
         t2 = time.perf_counter()
         T.forces += t2 - t1
 
@@ -475,11 +476,19 @@ class CouplingManager:
             gain = continuity_gain(eps, self._pressure_force)
             beta_seen = beta * gain
             u_seen = v_before + (u - v_before) / gain[:, None]
+        beta_kick, u_kick, F_kick = beta_seen, u_seen, Fh
+        if basset is not None:  # its history held, its current step a drag 2 β_B (v_n - v)
+            held, b2 = basset
+            F_kick = Fh + held
+            beta_kick = beta_seen + b2
+            with np.errstate(invalid="ignore", divide="ignore"):
+                u_kick = np.where(beta_kick[:, None] > 0, (beta_seen[:, None] * u_seen
+                                  + b2[:, None] * v_before) / beta_kick[:, None], u_seen)
         if self.config.frozen_particles:
             self.dem.t += dt_f
             v_mean = v_before
         else:
-            ext = External(Fh, Th, beta_seen, u_seen, added if vmass else None)
+            ext = External(F_kick, Th, beta_kick, u_kick, added if vmass else None)
             self.dem.advance(N, dt_p, ext)
             v_mean = ext.v_sum / dt_f  # the kicks' mean velocity: the drag felt is β (u - v_mean)
         t3 = time.perf_counter()
@@ -496,8 +505,12 @@ class CouplingManager:
             beta_seen, v_before, added = beta_seen[old], v_before[old], added[old]
             if prepaid is not None:
                 prepaid = prepaid[old]
+            if basset is not None:
+                basset = (basset[0][old], basset[1][old])
         if vmass:  # the virtual mass's implicit part, -m_a dv/dt over the step, on the fluid too
             to_fluid = to_fluid - added[:, None] * (ps.v[:m] - v_before) / dt_f
+        if basset is not None:  # the Basset force felt over the step, for the fluid
+            to_fluid = to_fluid + basset[0] + basset[1][:, None] * (v_before - v_mean)
         cells = self._locate()
         t4 = time.perf_counter()
         T.locate += t4 - t3
@@ -541,12 +554,25 @@ class CouplingManager:
         self.steps += 1
         return its
 
+    def _basset(self, u, inside, dt_f):
+        """(the held history force (n, 3), 2 β_B (n,)) of this step; records the slip at its
+        start (:mod:`coupling.forces.basset`)."""
+        ps = self.dem.particles
+        n = ps.n
+        gid = ps.gid[:n]
+        self.basset.record(self.steps, gid, u - ps.v[:n], dt_f)
+        d = 2.0 * ps.radius[:n] / self.config.coarse_graining
+        beta_b = np.where(inside, self.config.coarse_graining**3
+                          * basset_coefficient(d, self.rho, self.mu) * 4.0 / (3.0 * math.sqrt(dt_f)),
+                          0.0)
+        return self.basset.held(self.steps, gid, beta_b), 2.0 * beta_b
+
     def _prepaid(self, u, inside, n) -> np.ndarray:
         """c (u - v) per particle (n, 3): the drag the last solve's implicit term c (v - u) has
         already given the fluid for the coming step (c of that solve, u as sampled now, v the
         velocities it saw); records how far the particles' sum is from the assembled term."""
         ps = self.dem.particles
-        self._c_by_gid = _grown(self._c_by_gid, ps.next_gid, 0.0)
+        self._c_by_gid = grown(self._c_by_gid, ps.next_gid, 0.0)
         c = np.where(inside, self._c_by_gid[ps.gid[:n]], 0.0)  # inserted ones: 0
         prepaid = c[:, None] * (u - ps.v[:n])
         self._prepay_residual = self._paid + prepaid.sum(axis=0)
@@ -641,6 +667,8 @@ class CouplingManager:
             d.update(self.walk.state())
         if self.implicit:
             d.update(drag_c_by_gid=self._c_by_gid.copy(), drag_paid=self._paid.copy())
+        if self.basset is not None:
+            d.update(self.basset.state())
         return d
 
     def restore(self, d: dict) -> None:
@@ -659,6 +687,8 @@ class CouplingManager:
             self.walk.restore(d)
         if self.implicit and "drag_c_by_gid" in d:
             self._c_by_gid, self._paid = d["drag_c_by_gid"].copy(), d["drag_paid"].copy()
+        if self.basset is not None and "basset_w" in d:
+            self.basset.restore(d)
         self._located = True
 
     # --- diagnostics --------------------------------------------------------------------------------

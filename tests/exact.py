@@ -70,3 +70,21 @@ def rates(errors, factor: float = 2.0):
     """Observed orders between consecutive refinements by ``factor``."""
     e = np.asarray(errors, float)
     return np.log(e[:-1] / e[1:]) / np.log(factor)
+
+
+def settling_with_basset(t, a: float, b: float, c: float):
+    """v(t) of a sphere released at rest in still fluid, dv/dt = c - a v - b ∫ v'(τ)/√(t - τ) dτ
+    (Stokes drag a = 3πμd/m', Basset b = K/m', net weight c, m' with the added mass): Laplace
+    gives V = c / (s (√s - x1)(√s - x2)) with x1,2 the roots of x² + b√π x + a, and
+    L⁻¹[1/(s (√s - λ))] = (w(-iλ√t) - 1)/λ, w the Faddeeva function (Abramowitz & Stegun
+    29.3.43 with 7.1.3).  v -> c/a, the Stokes terminal velocity, as t^(-1/2)."""
+    from scipy.special import wofz
+
+    disc = np.sqrt(complex(np.pi * b * b - 4 * a))
+    x1, x2 = (-b * np.sqrt(np.pi) + disc) / 2, (-b * np.sqrt(np.pi) - disc) / 2
+    rt = np.sqrt(np.asarray(t, float))
+
+    def f(lam):
+        return (wofz(-1j * lam * rt) - 1) / lam
+
+    return (c / (x1 - x2) * (f(x1) - f(x2))).real

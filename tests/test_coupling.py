@@ -134,7 +134,7 @@ def test_particles_that_stay_in_their_cell_are_searched_nowhere(comm):
 
 
 def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pressure-gradient"),
-              start=(0.0101, 0.0099, 0.032), tm=None, rho_p=RHO_P, coarse_graining=1.0):
+              start=(0.0101, 0.0099, 0.032), tm=None, rho_p=RHO_P, coarse_graining=1.0, **config):
     """One sphere released at rest in a closed box of liquid (2 x 2 x 4 cm, 2k tetrahedra)."""
     tm = tm or _box(comm)
     params = FluidParams(density=1000.0, viscosity=mu, dt=dt, scheme="bdf1", gravity=G,
@@ -144,7 +144,8 @@ def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pr
     dem = DEMSolver(ps, _materials(), gravity=G, pair_contacts=mode == "four-way")
     cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params,
                          {k: NoSlip() for k in tm.facet_names}, dem,
-                         CouplingConfig(mode=mode, forces=forces, coarse_graining=coarse_graining))
+                         CouplingConfig(mode=mode, forces=forces, coarse_graining=coarse_graining,
+                                        **config))
     def owner():
         return comm.allreduce(comm.rank if cm._cell_by_gid[0] >= 0 else comm.size, op=dx.MPI.MIN)
 
@@ -237,6 +238,37 @@ def test_virtual_mass_lengthens_the_time_constant_by_the_added_mass(comm):
     assert np.max(np.abs(v - exact)) < 0.01 * vt
     without = vt * (1 - np.exp(-t * 18 * mu / (rho_p * d * d)))
     assert np.max(np.abs(v - without)) > 0.1 * vt
+
+
+def test_basset_force_gives_the_analytic_settling_history(comm):
+    """The sphere of the virtual-mass test (ρ_p/ρ = 1.2, Re_t ≈ 1e-4) with the Basset force
+    too: v(t) over 10 τ against the exact solution of the Basset-Boussinesq-Oseen equation
+    (tests/exact.py), with the whole history and 20 DEM sub-steps per fluid step: within
+    0.5 % of v_t at fluid steps of τ/20 (measured 0.34 %), first order (twice that at τ/10).
+    The history slows the approach to v_t (0.72 v_t at 10 τ), so the curve without it is
+    20 % away.  A window of 2 steps with the exponential tail beyond it gives the whole
+    history's v(t) to 1e-4 v_t (cutting the tail at 20 steps instead errs by 24 %)."""
+    from exact import settling_with_basset
+
+    d, mu, rho, rho_p = 2e-4, 0.1, 1000.0, 1200.0
+    vol = math.pi * d**3 / 6
+    m1 = (rho_p + 0.5 * rho) * vol
+    tau = m1 / (3 * math.pi * mu * d)
+    forces = ("drag:schiller-naumann", "pressure-gradient", "virtual-mass", "basset")
+    vt = _terminal_sn(d, mu, rho_p=rho_p)
+    err, runs = {}, {}
+    for per, history in ((10, 100), (20, 200), (20, 2)):
+        t, v, _, _ = _settling(comm, "one-way", d, mu, tau / per, 10 * per, rho_p=rho_p,
+                               forces=forces, basset_steps=history, sub_steps=20)
+        exact = settling_with_basset(t, 1 / tau, 1.5 * d * d * math.sqrt(math.pi * rho * mu) / m1,
+                                     (rho_p - rho) * 9.81 * vol / m1)
+        err[per, history] = np.max(np.abs(v - exact)) / vt
+        runs[per, history] = (t, v, exact)
+    assert err[20, 200] < 0.005
+    assert 1.7 < err[10, 100] / err[20, 200] < 2.3
+    t, v, exact = runs[20, 200]
+    assert np.max(np.abs(v - vt * (1 - np.exp(-t / tau)))) > 0.2 * vt
+    assert np.max(np.abs(runs[20, 2][1] - v)) < 1e-4 * vt
 
 
 @pytest.mark.parametrize("forces, ratio", [
@@ -475,7 +507,7 @@ def test_implicit_drag_takes_ten_times_the_explicit_limit(comm):
         assert balance < 1e-10
 
 
-def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0):
+def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0, extra=()):
     """1331 SiC spheres of 100 µm (9 % solids) moving at 0.3 m/s (± 0.1) through oil
     of 0.05 Pa s at rest, drag alone, no gravity: m/β = 4e-5 s, so each fluid step of 1e-4 s
     (2.5 relaxation times) nearly stops them.  Returns the momentum the fluid was given over
@@ -496,7 +528,7 @@ def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0):
     bnd = {"zmin": VelocityInlet(velocity=0.0), "zmax": Outlet(),
            **{k: Slip() for k in ("xmin", "xmax", "ymin", "ymax")}}
     cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params, bnd, dem,
-                         CouplingConfig(mode="two-way", forces=("drag:di-felice",), drag=drag,
+                         CouplingConfig(mode="two-way", forces=("drag:di-felice",) + extra, drag=drag,
                                         void_fraction="sample-points",
                                         implicit_threshold=threshold))
     p0 = (ps.view("mass")[:, None] * ps.view("v")).sum(axis=0)
@@ -516,9 +548,11 @@ def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0):
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("drag, threshold", [("implicit", 0.0), ("implicit", 0.05),
-                                             ("explicit", 0.0)])
-def test_stiff_particles_give_the_fluid_exactly_the_momentum_they_lose(comm, drag, threshold):
+@pytest.mark.parametrize("drag, threshold, extra", [
+    ("implicit", 0.0, ()), ("implicit", 0.05, ()), ("explicit", 0.0, ()),
+    ("implicit", 0.0, ("basset", "virtual-mass"))])
+def test_stiff_particles_give_the_fluid_exactly_the_momentum_they_lose(comm, drag, threshold,
+                                                                        extra):
     """Far beyond the particles' relaxation (dt_f = 2.5 m/β): what the fluid is given over
     the run equals what the particles lose, to round-off, on 1 and 2 ranks; the particles
     come to the fluid's velocity (stable).  The explicit source passes the default relaxation
@@ -527,13 +561,17 @@ def test_stiff_particles_give_the_fluid_exactly_the_momentum_they_lose(comm, dra
     takes only the share above dt_f K/(ρ α_f) = 0.05 (the particles' reach 0.76), the same.
     The earlier schemes gave the fluid the drag at the
     particles' velocity at the step's end, nearly the fluid's: 6.6 % of that momentum with the
-    implicit drag (β (v - u) with the fluid's new u), 7.1 % with the explicit source."""
-    fluid, lost, balance, vmax, r = _stiff_cloud_exchange(comm, drag, threshold=threshold)
+    implicit drag (β (v - u) with the fluid's new u), 7.1 % with the explicit source.  With the
+    Basset force (and the virtual mass) the fluid takes their reactions too, the same."""
+    fluid, lost, balance, vmax, r = _stiff_cloud_exchange(comm, drag, threshold=threshold,
+                                                          extra=extra)
     if threshold:
         assert r > 2 * threshold  # the split is active
     assert np.linalg.norm(fluid - lost) < 1e-10 * np.linalg.norm(lost), (fluid, lost)
     assert balance < 1e-10
-    assert vmax < 0.05  # from 0.3 m/s: every particle has let go of its momentum
+    # from 0.3 m/s: every particle has let go of its momentum (more slowly with the Basset
+    # force's t^-1/2 memory of the slip)
+    assert vmax < (0.15 if "basset" in extra else 0.05)
 
 
 def test_an_explicit_source_refuses_a_fluid_step_beyond_the_drag_relaxation(comm):

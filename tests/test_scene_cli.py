@@ -157,8 +157,12 @@ def test_packed_bed_scene_runs_and_matches_ergun(tmp_path):
 
 def test_a_coupled_run_restarts_from_its_checkpoint_bitwise(tmp_path):
     """Run to 10 steps with a checkpoint, continue to 20 from it: the same particle state and
-    history as one run of 20 steps."""
+    history as one run of 20 steps (with the Basset force, whose slip history and exponential
+    tail, 3 steps on, come back with the checkpoint)."""
     text = open(os.path.join(ROOT, "scenes", "settling_sphere.toml")).read()
+    old = 'forces = ["drag:schiller-naumann", "pressure-gradient"]'
+    assert old in text
+    text = text.replace(old, old[:-1] + ', "basset"]\nbasset_steps = 3')
     text = text.replace('walls = ["zmin"]\n', "")
     text = text.replace("positions = [[0.0101, 0.0099, 0.032]]",
                         "positions = [[0.0101, 0.0099, 0.032], [0.006, 0.012, 0.02]]")

@@ -2,7 +2,7 @@
 
 Scene names (``coupling.forces``): ``drag:<law>`` with law one of :data:`kernel.DRAG_LAWS`,
 ``pressure-gradient``, ``buoyancy``, ``saffman``, ``magnus``, ``rotational-drag``,
-``virtual-mass``.
+``virtual-mass``, ``basset``.
 """
 
 import os
@@ -11,11 +11,11 @@ from dem._jit import cache_for
 
 # the kernel calls into every law's module: one cache keyed by all of them (see dem/_jit.py)
 with cache_for(os.path.dirname(os.path.abspath(__file__)), "forces"):
-    from .kernel import (BUOY, DRAG, DRAG_LAWS, GRADP, MAGNUS, MODEL_B, N_FLAGS, SAFFMAN, TORQUE,
-                         VMASS)
+    from .kernel import (BASSET, BUOY, DRAG, DRAG_LAWS, GRADP, MAGNUS, MODEL_B, N_FLAGS, SAFFMAN,
+                         TORQUE, VMASS)
 
 FORCES = {"pressure-gradient": GRADP, "buoyancy": BUOY, "saffman": SAFFMAN, "magnus": MAGNUS,
-          "rotational-drag": TORQUE, "virtual-mass": VMASS}
+          "rotational-drag": TORQUE, "virtual-mass": VMASS, "basset": BASSET}
 
 
 def names() -> list[str]:

@@ -17,9 +17,9 @@ from numba import njit, prange
 from . import (beetstra, buoyancy, di_felice, gidaspow, magnus, pressure_gradient, rong,
                rotational_drag, saffman_mei, schiller_naumann, virtual_mass)
 
-# flag vector layout
-DRAG, GRADP, BUOY, SAFFMAN, MAGNUS, TORQUE, MODEL_B, VMASS = range(8)
-N_FLAGS = 8
+# flag vector layout (BASSET: the history force, evaluated by the manager, see .basset)
+DRAG, GRADP, BUOY, SAFFMAN, MAGNUS, TORQUE, MODEL_B, VMASS, BASSET = range(9)
+N_FLAGS = 9
 DRAG_LAWS = {"none": 0, "di-felice": 1, "schiller-naumann": 2, "gidaspow": 3, "rong": 4,
              "beetstra": 5}
 
