@@ -624,7 +624,8 @@ def test_hard_case_seed_particles_in_oil(comm):
     impulsive inflow of 1 m/s, every force on; fluid steps of 1e-4 s with implicit drag.
     Particles follow the liquid without NaN or blow-up."""
     cfg = CouplingConfig(mode="four-way", forces=("drag:di-felice", "pressure-gradient",
-                                                  "saffman", "magnus", "rotational-drag"),
+                                                  "saffman", "magnus", "rotational-drag",
+                                                  "virtual-mass", "basset"),
                          drag="implicit", void_fraction="sample-points")
     cm, ps, u = _cloud(comm, 11, 1e-4, 3200.0, (900.0, 0.005), 1.0, cfg, 10, 1e-4,
                        box=(0.002, 0.002, 0.006), z0=0.002)
