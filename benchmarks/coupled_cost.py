@@ -5,7 +5,9 @@ A 2 cm cube of liquid (closed, no-slip, 7.5k tetrahedra at level 1) holds N glas
 drag and the pressure-gradient force, smoothed void fraction, implicit drag; 20 DEM sub-steps per
 fluid step.  After one warm-up step (JIT, first neighbour list) five fluid steps are timed by the
 CouplingManager's own split: locate, fields, forces, DEM, void fraction, source, fluid.  The
-coupling work is everything but the DEM and the fluid solve.
+coupling work is everything but the DEM and the fluid solve.  Each size runs twice: with those
+forces, and with the Basset force added (its history, ``basset_steps`` = 10 and the
+exponential tail, is in "forces").
 
     /usr/bin/python3 benchmarks/coupled_cost.py            # writes results/coupled_cost.{csv,png}
     /usr/bin/python3 benchmarks/coupled_cost.py --plot-only   # redraws the PNG from the CSV
@@ -35,7 +37,10 @@ L = 0.02
 PARTS = ("locate", "fields", "forces", "void_fraction", "source", "dem", "fluid")
 
 
-def run(n_target: int, steps: int = 5) -> dict:
+VARIANTS = {"drag+gradp": (), "+basset": ("basset",)}
+
+
+def run(n_target: int, steps: int = 5, variant: str = "drag+gradp") -> dict:
     comm = dx.MPI.COMM_WORLD
     tm = generators.load("closed-box", comm, lx=L, ly=L, lz=L, level=1)
     k = round(n_target ** (1 / 3))
@@ -53,7 +58,8 @@ def run(n_target: int, steps: int = 5) -> dict:
     dem = DEMSolver(ps, mt, gravity=g, pair_contacts=True)
     dt_p = 0.2 * dem.rayleigh_time()
     params = FluidParams(density=1000.0, viscosity=1e-3, dt=20 * dt_p, scheme="bdf1", gravity=g)
-    cfg = CouplingConfig(mode="four-way", forces=("drag:di-felice", "pressure-gradient"),
+    cfg = CouplingConfig(mode="four-way",
+                         forces=("drag:di-felice", "pressure-gradient") + VARIANTS[variant],
                          void_fraction="smoothed", smoothing_length=2 * d, drag="implicit",
                          sub_steps=20)
     cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params,
@@ -65,7 +71,7 @@ def run(n_target: int, steps: int = 5) -> dict:
         cm.step(params.dt)
     wall = time.perf_counter() - t0
     after = cm.times.as_dict()
-    row = {"particles": len(X), "diameter_m": d, "cells": tm.num_cells(), "steps": steps,
+    row = {"particles": len(X), "forces": variant, "diameter_m": d, "cells": tm.num_cells(), "steps": steps,
            "sub_steps": 20, "wall_per_step_s": wall / steps}
     for p in PARTS:
         row[f"{p}_s"] = (after[p] - before[p]) / steps
@@ -77,15 +83,15 @@ def run(n_target: int, steps: int = 5) -> dict:
 
 def plot(rows: list[dict], out: str) -> None:
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(9, 4))
     x = np.arange(len(rows))
     bottom = np.zeros(len(rows))
     for p in PARTS:
         frac = np.array([float(r[f"{p}_s"]) / float(r["wall_per_step_s"]) for r in rows])
         ax.bar(x, frac, bottom=bottom, label=p)
         bottom += frac
-    ax.set_xticks(x, [f"{int(r['particles'])}\n{float(r['particle_steps_per_s']):.3g} p-steps/s"
-                      for r in rows])
+    ax.set_xticks(x, [f"{int(r['particles'])} {r.get('forces', '')}\n"
+                      f"{float(r['particle_steps_per_s']):.3g} p-steps/s" for r in rows], fontsize=7)
     ax.set_ylabel("fraction of a coupled step")
     ax.set_title(f"coupled step split (20 DEM sub-steps, {int(rows[0]['cells'])} tets, 1 rank)")
     ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1, 0.5))
@@ -103,8 +109,9 @@ def main() -> None:
         return
     rows = []
     for n in (1000, 10000, 100000):
-        r = run(n)
-        rows.append(r)
+        for variant in VARIANTS:
+            r = run(n, variant=variant)
+            rows.append(r)
         print(", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}"
                         for k, v in r.items()), flush=True)
     os.makedirs(out, exist_ok=True)

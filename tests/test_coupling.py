@@ -240,6 +240,20 @@ def test_virtual_mass_lengthens_the_time_constant_by_the_added_mass(comm):
     assert np.max(np.abs(v - without)) > 0.1 * vt
 
 
+def test_basset_tail_exponentials_and_window_weights_reproduce_the_kernel():
+    """The tail's exponentials are 1/√s to 3e-4 from the window's end to 1e3 times it; the
+    window's weights sum to the exact step mean of ∫ 1/√(t - τ) dτ over the history
+    (constant dw/dτ: 2 √t)."""
+    from coupling.forces.basset import tail_exponentials, weights
+
+    a, lam = tail_exponentials(0.5)
+    s = 0.5 * np.logspace(0, 3, 2000)
+    approx = (a[None, :] * np.exp(-np.outer(s, lam))).sum(axis=1)
+    assert np.max(np.abs(approx * np.sqrt(s) - 1)) < 3e-4
+    m = 50  # steps of 1: the mean of 2 √t over [m, m + 1] is 4/3 (c_0 + ... + c_m), c_0 = 1
+    assert 1 + weights(m).sum() == pytest.approx((m + 1) ** 1.5 - m**1.5, rel=1e-12)
+
+
 def test_basset_force_gives_the_analytic_settling_history(comm):
     """The sphere of the virtual-mass test (ρ_p/ρ = 1.2, Re_t ≈ 1e-4) with the Basset force
     too: v(t) over 10 τ against the exact solution of the Basset-Boussinesq-Oseen equation

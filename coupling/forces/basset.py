@@ -18,8 +18,8 @@ grows with v_n - v where the exact term grows with √(t - t_n): the scheme is f
 (tests/test_coupling.py: 0.34 % of v_t at Δ = τ/20, 0.65 % at τ/10).
 
 The last M steps (``coupling.basset_steps``) are kept as slips; beyond them the kernel is a sum
-of exponentials, 1/√s = ∫ e^{-s μ} μ^{-1/2} dμ / √π by the trapezoidal rule in ln μ (step 1,
-error below 1e-3 for s from M Δ to 1e5 M Δ; the kernel is smooth there), each a running sum
+of 28 exponentials, 1/√s = ∫ e^{-s μ} μ^{-1/2} dμ / √π by the trapezoidal rule in ln μ
+(step 1; relative error below 3e-4 for s from M Δ to 1e3 M Δ, 2e-3 to 1e5 M Δ), each a running sum
 updated once per step (the window-and-tail idea of van Hinsberg, ten Thije Boonkkamp & Clercx
 2011, J. Comput. Phys. 230:1465; vansdem's own exponentials).  Cutting the tail instead errs by
 a quarter of v_t at M Δ = τ in that test.  The history starts at the particle's first fluid
