@@ -381,7 +381,10 @@ class FluidSolver:
 
     def _assemble_F(self, snes, x, b):
         self._sync(x)
-        dx.assemble_vector(b, self.F_form, self.J_form, self.bcs, x0=self.x, alpha=-1.0)
+        # no lifting: _solve() sets the BC values into x, and the Jacobian's unit rows keep them
+        # (F = x - g = 0 there), so -J (g - x) on the other rows is zero; the lifting was 40 %
+        # of the fluid's time on the device mesh (a pass over the Jacobian form's coefficients)
+        dx.assemble_vector(b, self.F_form, None, self.bcs, x0=self.x, alpha=-1.0)
         pen = self.bc.no_penetration
         if pen is not None:
             if pen.beta is None:  # its scale comes from the Jacobian, not assembled yet
