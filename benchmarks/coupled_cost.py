@@ -112,8 +112,8 @@ def main() -> None:
         for variant in VARIANTS:
             r = run(n, variant=variant)
             rows.append(r)
-        print(", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}"
-                        for k, v in r.items()), flush=True)
+            print(", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}"
+                            for k, v in r.items()), flush=True)
     os.makedirs(out, exist_ok=True)
     write_csv(os.path.join(out, "coupled_cost.csv"), rows)
     plot(rows, out)

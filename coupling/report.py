@@ -77,6 +77,19 @@ class Run:
                       f"rotation {self.device['rotation']:g} deg, mu = {self.viscosity:g} Pa s")
 
 
+def _balance_with_storage(run: Run, q_in):
+    """(t, |Σ Q + d/dt ∫ α_f dx| / inflow) per step: the fluid phase's volume balance, which
+    closes once the particles' volume entering (the storage term) is counted; None without the
+    ``V_fluid`` record or with BDF2 (whose storage term is not the rows' difference)."""
+    h = run.hist
+    if "V_fluid" not in h or "Q_net" not in h or len(h["t"]) < 2:
+        return None
+    if run.scene.get("fluid", {}).get("scheme", "bdf1") != "bdf1":
+        return None
+    storage = np.diff(h["V_fluid"]) / np.diff(h["t"])  # each step's BDF1 term
+    return h["t"][1:], np.abs(h["Q_net"][1:] + storage) / np.abs(q_in[1:])
+
+
 def analyse(run: Run, overlay: Run | None = None) -> dict:
     """The report's numbers for ``run`` (and the union of its contacts with ``overlay``'s)."""
     rec, h = run.impacts, run.hist
@@ -93,6 +106,9 @@ def analyse(run: Run, overlay: Run | None = None) -> dict:
         if "Q_net" in h:
             out["flow_balance_all_boundaries_rel"] = float(
                 np.max(np.abs(h["Q_net"][sel]) / np.abs(q_in[sel])))
+        closed = _balance_with_storage(run, q_in)
+        if closed is not None:
+            out["flow_balance_with_storage_rel"] = float(closed[1][closed[0] > run.t_from].max())
         out["inflow_m3_s"] = float(q_in[-1])
     if "Q_outlet" in h:
         area = 2 * math.pi * device.R_W * run.device["gap_outer"]
@@ -168,6 +184,10 @@ def plot(run: Run, res: dict, outdir: str, overlay: Run | None = None) -> list[s
         if "Q_net" in h:
             ax[1].semilogy(h["t"] * 1e3, np.abs(h["Q_net"]) / np.abs(q_in) * 100 + 1e-16,
                            label="all boundaries")
+        closed = _balance_with_storage(run, q_in)
+        if closed is not None:
+            ax[1].semilogy(closed[0] * 1e3, closed[1] * 100 + 1e-16,
+                           label="all boundaries + d/dt of the fluid volume")
         ax[1].set(xlabel="t (ms)", ylabel="imbalance / inflow (%)", title="volume-flow balance")
         ax[1].legend(fontsize=8)
     fig.tight_layout()
@@ -251,6 +271,9 @@ def markdown(res: dict, files: list[str]) -> str:
              "the volume rate of particles entering, which displace fluid: the inflow's solids "
              "fraction)",
              res.get("flow_balance_all_boundaries_rel", float("nan")) * 100),
+            ("the same with the fluid volume's change, Σ ∫ α_f u·n dA + d/dt ∫ α_f dx, worst "
+             "(% of inflow: the fluid's own volume balance)",
+             res.get("flow_balance_with_storage_rel", float("nan")) * 100),
             ("outlet mean velocity (m/s)", res.get("outlet_mean_velocity_m_s")),
             ("particles carried out (total)", res.get("particles_out_total")),
             ("particles carried out per second (second half)", res.get("particles_out_per_s")),

@@ -68,6 +68,8 @@ class _Recorder:
             row[f"Q_{name}"] = self.solver.flux(name, self.tm.facet_tags, self.tm.facet_names)
         if len(fluxes) > 1:
             row["Q_net"] = sum(row[f"Q_{name}"] for name in fluxes)
+            if self.solver.alpha is not None:  # the storage term of the fluid's volume balance
+                row["V_fluid"] = self.solver.fluid_volume()
         self.rows.append(row)
         return row
 

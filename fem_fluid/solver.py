@@ -606,6 +606,14 @@ class FluidSolver:
                                             * ds)
         return self.comm.allreduce(fem.assemble_scalar(self._flux_forms[tag]), op=dx.MPI.SUM)
 
+    def fluid_volume(self) -> float:
+        """∫ α_f dx (m³; m² in 2D): with the boundary fluxes, the fluid phase's volume balance
+        Σ ∫ α_f u·n dA + d/dt ∫ α_f dx = 0, which the continuity equation holds (tested with
+        q = 1) to solver tolerance."""
+        if "volume" not in self._flux_forms:
+            self._flux_forms["volume"] = dx.form(self._alpha_form * ufl.dx(domain=self.msh))
+        return self.comm.allreduce(fem.assemble_scalar(self._flux_forms["volume"]), op=dx.MPI.SUM)
+
     def force(self, boundary: str, facet_tags, facet_names) -> np.ndarray:
         """Force of the fluid on the tagged boundary (N; N/m in 2D), as the reaction of the
         momentum residual: F_i = -R(u, p; φ_i) with φ_i = e_i on the boundary's velocity dofs and 0

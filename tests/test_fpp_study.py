@@ -296,3 +296,6 @@ def test_smoke_device_run_reports(smoke_run):
     assert 0.0 <= res["radial_alignment"] <= 1.0 and res["radial_alignment_steps"] > 0
     assert sum(res["rings"]["count"]) <= len(rec["t"])
     assert res["flow_balance_rel"]["max"] < 2e-3
+    # with the fluid volume's change every step's balance closes to the solver's tolerance
+    # (without it, it is the particles' volume entering: the inflow's solids fraction)
+    assert res["flow_balance_with_storage_rel"] < 1e-7

@@ -29,6 +29,7 @@ change while the history is in use."""
 import math
 
 import numpy as np
+from numba import njit, prange
 
 from ..bygid import grown
 from ..errors import CouplingError
@@ -52,6 +53,30 @@ def tail_exponentials(window: float):
     y = np.arange(math.log(1.0 / TAIL_REACH) - 8.0, 3.5, 1.0)
     lam = np.exp(y) / window
     return np.sqrt(lam / math.pi), lam
+
+
+@njit(cache=True, parallel=True)
+def _held(step, gid, beta_b, c, g, decay, enter, w, born, y, out):
+    """out[i] = β_B (Σ_k c_k Δw + Σ_e g_e Y_e) and Y advanced by one step, for the rows ``gid``
+    (see :meth:`BassetHistory.held`); one pass, no temporaries."""
+    m = len(c)
+    m1 = m + 1
+    for i in prange(len(gid)):
+        q = gid[i]
+        first = max(born[q], 0)
+        for d in range(3):
+            s = 0.0
+            for k in range(1, m + 1):
+                j = step - k  # the interval j .. j + 1
+                if j < first:
+                    break
+                s += c[k - 1] * (w[q, (j + 1) % m1, d] - w[q, j % m1, d])
+            j = step - m
+            leaving = w[q, (j + 1) % m1, d] - w[q, j % m1, d] if j >= first else 0.0
+            for e in range(len(g)):
+                s += g[e] * y[q, e, d]
+                y[q, e, d] = decay[e] * y[q, e, d] + enter[e] * leaving
+            out[i, d] = beta_b[i] * s
 
 
 class BassetHistory:
@@ -97,18 +122,10 @@ class BassetHistory:
     def held(self, step: int, gid, beta_b) -> np.ndarray:
         """β_B [Σ_k c_k (w_{n+1-k} - w_{n-k}) + the tail] (n, 3) at step n = ``step`` (after
         :meth:`record`); moves the interval leaving the window into the tail."""
-        m, m1 = self.m, self.m + 1
-        j = step - np.arange(1, m + 1)  # the older end of each interval in the window
-        w = self.w[gid]
-        dw = w[:, (j + 1) % m1] - w[:, j % m1]  # (n, m, 3)
-        born = self.born[gid]
-        ok = (j[None, :] >= born[:, None]) & (j[None, :] >= 0)
-        s = np.einsum("k,nk,nkd->nd", self.c, ok.astype(float), dw)
-        y = self.y[gid]
-        s += np.einsum("e,ned->nd", self.g, y)
-        leaving = dw[:, -1] * ok[:, -1, None]  # interval j = n - M
-        self.y[gid] = self.decay[None, :, None] * y + self.enter[None, :, None] * leaving[:, None, :]
-        return beta_b[:, None] * s
+        out = np.empty((len(gid), 3))
+        _held(step, np.ascontiguousarray(gid, dtype=np.int64), np.ascontiguousarray(beta_b, float),
+              self.c, self.g, self.decay, self.enter, self.w, self.born, self.y, out)
+        return out
 
     def state(self) -> dict:
         return {"basset_w": self.w.copy(), "basset_born": self.born.copy(),
