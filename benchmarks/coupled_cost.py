@@ -71,7 +71,8 @@ def run(n_target: int, steps: int = 5, variant: str = "drag+gradp") -> dict:
         cm.step(params.dt)
     wall = time.perf_counter() - t0
     after = cm.times.as_dict()
-    row = {"particles": len(X), "forces": variant, "diameter_m": d, "cells": tm.num_cells(), "steps": steps,
+    row = {"particles": len(X), "forces": variant,
+           "diameter_m": d, "cells": tm.num_cells(), "steps": steps,
            "sub_steps": 20, "wall_per_step_s": wall / steps}
     for p in PARTS:
         row[f"{p}_s"] = (after[p] - before[p]) / steps
@@ -91,7 +92,8 @@ def plot(rows: list[dict], out: str) -> None:
         ax.bar(x, frac, bottom=bottom, label=p)
         bottom += frac
     ax.set_xticks(x, [f"{int(r['particles'])} {r.get('forces', '')}\n"
-                      f"{float(r['particle_steps_per_s']):.3g} p-steps/s" for r in rows], fontsize=7)
+                      f"{float(r['particle_steps_per_s']):.3g} p-steps/s" for r in rows],
+                  fontsize=7)
     ax.set_ylabel("fraction of a coupled step")
     ax.set_title(f"coupled step split (20 DEM sub-steps, {int(rows[0]['cells'])} tets, 1 rank)")
     ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1, 0.5))

@@ -168,7 +168,7 @@ class CouplingConfig:
         _req(self.particle_velocity in PARTICLE_VELOCITY, "particle_velocity",
              self.particle_velocity, f"one of {list(PARTICLE_VELOCITY)}")
         _req(self.basset_steps >= 1, "basset_steps", self.basset_steps,
-             "must be >= 1 (fluid steps of slip the Basset force keeps before its exponential tail)")
+             "must be >= 1 (fluid steps of slip kept before the Basset force's exponential tail)")
         _req(self.coarse_graining >= 1, "coarse_graining", self.coarse_graining,
              "must be >= 1 (parcel diameter / real particle diameter; 1: no coarse graining)")
         known = F_.names()
@@ -562,9 +562,8 @@ class CouplingManager:
         gid = ps.gid[:n]
         self.basset.record(self.steps, gid, u - ps.v[:n], dt_f)
         d = 2.0 * ps.radius[:n] / self.config.coarse_graining
-        beta_b = np.where(inside, self.config.coarse_graining**3
-                          * basset_coefficient(d, self.rho, self.mu) * 4.0 / (3.0 * math.sqrt(dt_f)),
-                          0.0)
+        K = self.config.coarse_graining**3 * basset_coefficient(d, self.rho, self.mu)
+        beta_b = np.where(inside, K * 4.0 / (3.0 * math.sqrt(dt_f)), 0.0)
         return self.basset.held(self.steps, gid, beta_b), 2.0 * beta_b
 
     def _prepaid(self, u, inside, n) -> np.ndarray:

@@ -13,10 +13,11 @@ A sweep file names a base scene and its cases, each a set of changes to the base
 
 Each case runs into ``OUTPUT/<case>`` (``OUTPUT`` = ``results/<name>`` or ``-o``) with its own
 scene copy.  The sweep is resumable: a case whose directory holds a ``summary.json`` for the same
-scene (its name aside) is skipped; one with a checkpoint of the same scene continues from it.  ``--jobs N``
-runs N cases at a time, each as its own one-rank process (log in ``OUTPUT/<case>/run.log``,
-``NUMBA_NUM_THREADS`` = cores / N unless set): the cases are independent, so N single-rank runs
-use N cores better than one N-rank run, whose replicated DEM does not scale.
+scene (its name aside) is skipped; one with a checkpoint of the same scene continues from it.
+``--jobs N`` runs N cases at a time, each as its own one-rank process (log in
+``OUTPUT/<case>/run.log``, ``NUMBA_NUM_THREADS`` = cores / N unless set): the cases are
+independent, so N single-rank runs use N cores better than one N-rank run, whose replicated
+DEM does not scale.
 """
 
 from __future__ import annotations
@@ -89,6 +90,30 @@ def dump_toml(data: dict) -> str:
     return "\n".join(out).lstrip("\n") + "\n"
 
 
+def _put(node, parts: list, i: int, value, what: str) -> None:
+    """Set ``parts[i:]`` under ``node`` to ``value`` (``what``: the key for errors)."""
+    p, here = parts[i], ".".join(parts[:i + 1])
+    if isinstance(node, list):
+        if p == "*":
+            targets = node
+        elif p.isdigit() and int(p) < len(node):
+            targets = [node[int(p)]]
+        else:
+            raise SceneError(f"{what}: {'.'.join(parts[:i]) or 'the scene'} is an array of "
+                             f"{len(node)}; {p!r} is not an index below {len(node)} or '*'")
+    elif isinstance(node, dict) and p in node:
+        if i == len(parts) - 1:
+            node[p] = value
+            return
+        targets = [node[p]]
+    else:
+        raise SceneError(f"{what}: the base scene has no {here}")
+    if i == len(parts) - 1:
+        raise SceneError(f"{what}: {here} is an array entry, not a key")
+    for t in targets:
+        _put(t, parts, i + 1, value, what)
+
+
 def apply_changes(base: dict, changes: dict, where: str) -> dict:
     """A deep copy of ``base`` with each dotted key of ``changes`` set (the key must exist, so
     that a typo cannot silently add an unused setting).  In an array of tables a part is an index
@@ -97,31 +122,7 @@ def apply_changes(base: dict, changes: dict, where: str) -> dict:
 
     d = copy.deepcopy(base)
     for key, value in changes.items():
-        parts = key.split(".")
-
-        def put(node, i):
-            p, here = parts[i], ".".join(parts[:i + 1])
-            if isinstance(node, list):
-                if p == "*":
-                    targets = node
-                elif p.isdigit() and int(p) < len(node):
-                    targets = [node[int(p)]]
-                else:
-                    raise SceneError(f"{where}.set.{key}: {'.'.join(parts[:i]) or 'the scene'} is an "
-                                     f"array of {len(node)}; {p!r} is not an index below {len(node)} or '*'")
-            elif isinstance(node, dict) and p in node:
-                if i == len(parts) - 1:
-                    node[p] = value
-                    return
-                targets = [node[p]]
-            else:
-                raise SceneError(f"{where}.set.{key}: the base scene has no {here}")
-            if i == len(parts) - 1:
-                raise SceneError(f"{where}.set.{key}: {here} is an array entry, not a key")
-            for t in targets:
-                put(t, i + 1)
-
-        put(d, 0)
+        _put(d, key.split("."), 0, value, f"{where}.set.{key}")
     return d
 
 

@@ -542,8 +542,8 @@ def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0, extra=())
     bnd = {"zmin": VelocityInlet(velocity=0.0), "zmax": Outlet(),
            **{k: Slip() for k in ("xmin", "xmax", "ymin", "ymax")}}
     cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params, bnd, dem,
-                         CouplingConfig(mode="two-way", forces=("drag:di-felice",) + extra, drag=drag,
-                                        void_fraction="sample-points",
+                         CouplingConfig(mode="two-way", forces=("drag:di-felice",) + extra,
+                                        drag=drag, void_fraction="sample-points",
                                         implicit_threshold=threshold))
     p0 = (ps.view("mass")[:, None] * ps.view("v")).sum(axis=0)
     fluid = np.zeros(3)

@@ -109,8 +109,8 @@ class BassetHistory:
             self.dt = dt
             self._tail_setup(dt)
         elif abs(dt - self.dt) > 1e-12 * self.dt:
-            raise CouplingError(f"coupling.forces 'basset': the fluid step changed from {self.dt:g} "
-                                f"to {dt:g} s; the history needs a fixed step")
+            raise CouplingError(f"coupling.forces 'basset': the fluid step changed from "
+                                f"{self.dt:g} to {dt:g} s; the history needs a fixed step")
         top = int(gid.max()) + 1 if len(gid) else 0
         self.w = grown(self.w, top, 0.0)
         self.born = grown(self.born, top, -1)
