@@ -244,6 +244,7 @@ class FluidSolver:
         self._force_form = None
         self._force_tag = None
         self._flux_forms: dict = {}
+        self._volume_form = None
         self._jacobian_key = None
         if params.turbulence != "none":
             self.turbulence = self._turbulence_model(u, a)
@@ -610,9 +611,9 @@ class FluidSolver:
         """∫ α_f dx (m³; m² in 2D): with the boundary fluxes, the fluid phase's volume balance
         Σ ∫ α_f u·n dA + d/dt ∫ α_f dx = 0, which the continuity equation holds (tested with
         q = 1) to solver tolerance."""
-        if "volume" not in self._flux_forms:
-            self._flux_forms["volume"] = dx.form(self._alpha_form * ufl.dx(domain=self.msh))
-        return self.comm.allreduce(fem.assemble_scalar(self._flux_forms["volume"]), op=dx.MPI.SUM)
+        if self._volume_form is None:
+            self._volume_form = dx.form(self._alpha_form * ufl.dx(domain=self.msh))
+        return self.comm.allreduce(fem.assemble_scalar(self._volume_form), op=dx.MPI.SUM)
 
     def force(self, boundary: str, facet_tags, facet_names) -> np.ndarray:
         """Force of the fluid on the tagged boundary (N; N/m in 2D), as the reaction of the
