@@ -17,6 +17,7 @@ MODELS = ("A", "B")
 SCHEMES = ("bdf1", "bdf2")
 NONLINEAR = ("newton", "picard")
 PRESETS = ("auto", "direct", "iterative", "asm")
+TIME_SCALES = ("step", "none")
 
 
 @dataclass(frozen=True)
@@ -26,12 +27,20 @@ class Stabilisation:
     ``viscous_recovery``: put the viscous term back into the P1 residual from a recovered
     (lumped-L2-projected) velocity gradient.  Off by default: it raises the L2 velocity order of
     P1-P1 in viscous-dominated flow (Ethier-Steinman at ν = 1: 1.47 -> 1.88) but, being lagged in
-    the Jacobian, costs Newton iterations (about 1.8x the solve time on DFG 2D-1)."""
+    the Jacobian, costs Newton iterations (about 1.8x the solve time on DFG 2D-1).
+    ``time_scale``: whether τ_M holds the time step, ``step`` ((2/Δt)², Bazilevs et al. 2007) or
+    ``none`` (the steady τ_M: advection and diffusion only).  With ``step`` τ_M -> Δt/2 at small
+    Courant numbers, so the stabilised solution depends on Δt (Hsu et al. 2010, CMAME 199:828)."""
 
     supg: bool | None = None
     pspg: bool | None = None
     lsic: bool | None = None
     viscous_recovery: bool = False
+    time_scale: str = "step"
+
+    def __post_init__(self):
+        require(self.time_scale in TIME_SCALES, "time_scale", self.time_scale,
+                f"one of {TIME_SCALES}")
 
     def resolved(self, element: str) -> "Stabilisation":
         on = element == "P1-P1"
@@ -42,6 +51,7 @@ class Stabilisation:
             pspg=pspg,
             lsic=on if self.lsic is None else self.lsic,
             viscous_recovery=self.viscous_recovery and (supg or pspg),
+            time_scale=self.time_scale,
         )
 
 

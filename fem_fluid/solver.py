@@ -207,7 +207,8 @@ class FluidSolver:
             if fb is not None:
                 F += fb
             if stab.supg or stab.pspg or stab.lsic:
-                tau_m = vans.tau_momentum(u_k, h, nu, self.inv_dt)
+                tau_m = vans.tau_momentum(u_k, h, nu,
+                                          self.inv_dt if stab.time_scale == "step" else 0.0)
                 dxs = vans.stabilisation_measure(2 * ku + dx.geometry_degree(msh) - 1)
             if stab.supg or stab.pspg:
                 R_m = vans.momentum_residual(model, self.rho_c, mu_eff, a, u, u_adv, p, dudt,

@@ -55,3 +55,32 @@ def test_unstabilised_p1p1_fails_where_stabilised_works(comm):
         assert "DIVERGED" in str(e)
     else:
         assert ep0 > 100 * ep
+
+
+@pytest.mark.parametrize("time_scale, moves", [("none", False), ("step", True)])
+def test_a_steady_solution_is_a_fixed_point_of_the_step_only_with_the_dt_free_tau(comm,
+                                                                                   time_scale,
+                                                                                   moves):
+    """Kovasznay's steady P1-P1 solution taken as the state of a transient solver: one BDF1 step
+    of 1e-3 (2/Δt above 2|u|/h and 36ν/h² tenfold) keeps it to the steady solve's own
+    convergence when τ_M holds no Δt (relative change of (u, p) 1.3e-7), and changes it
+    entirely when τ_M holds (2/Δt)² (2.0: τ_M -> Δt/2 weakens PSPG about fiftyfold; after 20
+    such steps the pressure's L2 error is 0.20 against the steady 0.06, while at Δt = 0.1 both
+    read 0.05-0.06: the small-step instability of Hsu et al. 2010)."""
+    stab = ff.Stabilisation(time_scale=time_scale)
+    steady, _ = solve_kovasznay(comm, "P1-P1", 16, stab)
+    tm = box(comm, [-0.5, -0.5], [1.0, 1.5], [16, 16 * 4 // 3])
+    params = ff.FluidParams(density=1.0, viscosity=1.0 / RE, element="P1-P1", dt=1e-3,
+                            scheme="bdf1", stabilisation=stab)
+    inlet = ff.VelocityInlet(profile="function", function_kind="ufl",
+                             function=lambda x, t: kovasznay(x, RE)[0])
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params,
+                       {name: inlet for name in tm.facet_names})
+    w0 = steady.w.x.array
+    s.w.x.array[:] = s.w_n.x.array[:] = s.w_nm1.x.array[:] = w0
+    s.step()
+    nrm = comm.allreduce(np.dot(w0, w0))
+    change = np.sqrt(comm.allreduce(np.dot(s.w.x.array - w0, s.w.x.array - w0)) / nrm)
+    if comm.rank == 0:
+        print(f"\ntime_scale {time_scale}: relative change in one step {change:.2e}")
+    assert (change > 0.1) if moves else (change < 1e-6)
