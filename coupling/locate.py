@@ -85,6 +85,12 @@ class Locator:
                     self.X0, self.Jinv, TOL, out)
         return out
 
+    def barycentric(self, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """(n, 4) barycentric coordinates of x[i] in owned cell cells[i], in the order of the
+        cell's vertices (= its P1 dofs); they sum to one, and are >= -TOL for a point inside."""
+        lam = np.einsum("nab,nb->na", self.Jinv[cells], x - self.X0[cells])
+        return np.column_stack([1.0 - lam.sum(axis=1), lam])
+
     def search(self, x: np.ndarray) -> np.ndarray:
         """Owned cell of each point by tree search (-1: not in this rank's cells)."""
         found = np.full(len(x), -1, dtype=np.int64)

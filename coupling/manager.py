@@ -35,7 +35,7 @@ from .forces.basset import BassetHistory
 from .forces.basset import coefficient as basset_coefficient
 from .forces.kernel import evaluate
 from .locate import Locator
-from .voidfraction import METHODS, VoidFraction
+from .voidfraction import DEPOSITS, METHODS, VoidFraction
 
 MODES = ("one-way", "two-way", "four-way")
 DISPERSION = ("none", "random-walk")
@@ -102,9 +102,13 @@ class CouplingConfig:
     (the implicit term couples the velocity over a cell, or the smoothing length; the explicit
     source the force, so the implicit share is kept to what stability needs).
     ``particle_velocity``: the fluid velocity a particle sees, ``point`` (at its centre) or
-    ``cell-mean`` (the mean over the cells its volume is in, smoothed like α_f with
-    ``smoothed``: the velocity the implicit drag acts on; a dense bed on cells of a few particle
-    diameters needs it, see README).  ``spinup_time``: the fluid alone is
+    ``cell-mean`` (the velocity the implicit drag acts on: the mean over the cells its volume is
+    in; with ``smoothed`` the velocity smoothed like α_f, at the centre for the ``linear``
+    deposit, its centre cell's mean for ``cell``; a dense bed on cells of a few particle
+    diameters needs it, see README).  ``smoothing_deposit`` (``smoothed`` only): how a particle
+    loads the smoothing, ``linear`` (by its centre's barycentric coordinates: α_f continuous in
+    time) or ``cell`` (its whole volume in its cell, as before 2026-12-18), see
+    :mod:`coupling.voidfraction`.  ``spinup_time``: the fluid alone is
     advanced that long (steps of ``spinup_dt``, default the fluid's dt) before the particles
     move, so that they enter a developed flow (the clock then starts the particles at that
     time; a turbulent device flow from rest takes several through-flow times).
@@ -135,6 +139,7 @@ class CouplingConfig:
     alpha_min: float = 0.3
     points_per_axis: int = 5
     smoothing_length: float = 0.0
+    smoothing_deposit: str = "linear"
     sub_steps: int = 0
     frozen_particles: bool = False
     relaxation_limit: float = 1.0
@@ -153,6 +158,8 @@ class CouplingConfig:
         _req(self.mode in MODES, "mode", self.mode, f"one of {list(MODES)}")
         _req(self.void_fraction in METHODS, "void_fraction", self.void_fraction,
              f"one of {list(METHODS)}")
+        _req(self.smoothing_deposit in DEPOSITS, "smoothing_deposit", self.smoothing_deposit,
+             f"one of {list(DEPOSITS)}")
         _req(0 < self.alpha_min < 1, "alpha_min", self.alpha_min, "must be in (0, 1)")
         _req(self.sub_steps >= 0, "sub_steps", self.sub_steps, "must be >= 0 (0: automatic)")
         _req(self.relaxation_limit > 0, "relaxation_limit", self.relaxation_limit, "must be > 0")
@@ -237,7 +244,8 @@ class CouplingManager:
                                 "fluid (the momentum source is explicit); a steady fluid goes "
                                 "with mode = 'one-way' (solved once, then frozen)")
         self.vf = VoidFraction(msh, self.loc, config.void_fraction, config.alpha_min,
-                               config.points_per_axis, config.smoothing_length)
+                               config.points_per_axis, config.smoothing_length,
+                               config.smoothing_deposit)
         t0 = time.perf_counter()
         self.implicit = self.two_way and config.drag == "implicit"
         source = None
@@ -279,6 +287,8 @@ class CouplingManager:
         self.times = StepTimes()
         self.steps = 0
         self.outside = 0  # particle-steps with the centre outside the mesh
+        self._gid_stepped = 0  # gids from here on were inserted since the last step: a stream
+        # enters during its first step from upstream of its inlet (not counted outside then)
         self.last_force_sum = np.zeros(3)
         self.last_source_integral = np.zeros(3)
         self.last_relaxation = self.max_relaxation = 0.0
@@ -345,11 +355,14 @@ class CouplingManager:
             vf = self.vf
             if self.config.void_fraction == "smoothed":
                 vf.smooth_vector(self.fields.u, self._u_smooth)
-                um = self.fields.cell_means(self.loc.n_owned, vf.volume, self._u_smooth)
+            if vf.linear:
+                um = vf.seen(self._u_smooth)
+            elif self.config.void_fraction == "smoothed":
+                um = self.fields.cell_means(self.loc.n_owned, vf.volume, self._u_smooth)[vf.cells]
             else:
-                um = self.fields.cell_means(self.loc.n_owned, vf.volume)
+                um = self.fields.cell_means(self.loc.n_owned, vf.volume)[vf.cells]
             for k in range(3):
-                buf[:, um_col + k] = np.bincount(vf.rows, weights=vf.weights * um[vf.cells, k],
+                buf[:, um_col + k] = np.bincount(vf.rows, weights=vf.weights * um[:, k],
                                                  minlength=n)
         buf = self._allsum(buf)
         inside = buf[:, 10] > 0.5
@@ -450,7 +463,8 @@ class CouplingManager:
             out = ~inside
             beta[out] = added[out] = 0.0
             Fh[out] = Th[out] = to_fluid[out] = 0.0
-            self.outside += int(np.count_nonzero(out & ps.alive[:n]))
+            self.outside += int(np.count_nonzero(out & ps.alive[:n]
+                                                 & (ps.gid[:n] < self._gid_stepped)))
         basset = self._basset(u, inside, dt_f) if self.basset is not None and n else None
         t2 = time.perf_counter()
         T.forces += t2 - t1
@@ -552,6 +566,7 @@ class CouplingManager:
                                                        op=dx.MPI.SUM) for f in self._drag_forms])
             T.source += time.perf_counter() - t7
         self.steps += 1
+        self._gid_stepped = ps.next_gid
         return its
 
     def _basset(self, u, inside, dt_f):
@@ -680,6 +695,7 @@ class CouplingManager:
             self._void_fraction(cells)
         self.steps, self.outside, self.vf.bound_hits, self.loc.searches = \
             (int(v) for v in d["counters"])
+        self._gid_stepped = self.dem.particles.next_gid
         for k, v in zip(self.times.as_dict(), d["times"]):
             setattr(self.times, k, float(v))
         if self.walk is not None:

@@ -9,13 +9,19 @@ Methods (``coupling.void_fraction``):
 * ``sample-points``: as in the reference study (Ji et al. 2017), a k x k x k lattice in each
   particle's bounding box; the points inside the sphere share its volume and carry it to the
   cells they lie in, so particles straddling cells and rank boundaries are split correctly.
-* ``smoothed``: the centred α_p, then an L2 projection with diffusion to P1,
-  ∫ (φ ψ + L² ∇φ·∇ψ) = ∫ α_p ψ, which conserves ∫α_p (natural boundary conditions) and spreads a
-  particle over about L (Lethe's and CFDEM's smoothing; L ≈ 2 d_p).  The momentum exchange goes
-  through the same operator (S, and the implicit drag's K and K·v_p); the implicit drag acts on
-  the cell mean of the equally smoothed velocity, which the particles see with
-  ``particle_velocity = "cell-mean"``, so that cell-scale noise of the particle count does not
-  channel the flow.
+* ``smoothed``: an L2 projection with diffusion to P1, ∫ (φ ψ + L² ∇φ·∇ψ) = load, which
+  conserves the particle volume (natural boundary conditions) and spreads a particle over about
+  L (Lethe's and CFDEM's smoothing; L ≈ 2 d_p).  The load (``smoothing_deposit``) is
+  ``linear``: each particle's volume V_p ψ(x_p), i.e. shared among its cell's vertices by the
+  barycentric coordinates of its centre, so that α_f moves continuously with the particle; or
+  ``cell``: ∫ α_p ψ of the centred α_p, which jumps when a centre crosses a face, and whose
+  jump then enters the continuity's ∂α_f/∂t as a pulse of size 1/Δt (the pressure and the
+  fluid velocity then carry noise that grows as the step shrinks).  The momentum exchange goes
+  through the same load and operator (S, and the implicit drag's K and K·v_p); the implicit
+  drag acts on the operator's adjoint of the fluid velocity: the smoothed velocity at the
+  centre (``linear``) or its mean over the centre's cell (``cell``), which the particles see
+  with ``particle_velocity = "cell-mean"``, so that cell-scale noise of the particle count does
+  not channel the flow.
 α_f is bounded below by ``alpha_min``; each cell-step where the bound binds is counted.
 """
 
@@ -31,6 +37,7 @@ from .errors import CouplingError
 fem = dx.dolfinx.fem
 PETSc = dx.PETSc
 METHODS = ("centred", "sample-points", "smoothed")
+DEPOSITS = ("linear", "cell")
 
 
 def lattice(k: int) -> np.ndarray:
@@ -43,10 +50,15 @@ def lattice(k: int) -> np.ndarray:
 
 class VoidFraction:
     def __init__(self, msh, locator, method: str = "centred", alpha_min: float = 0.3,
-                 points_per_axis: int = 5, smoothing_length: float = 0.0):
+                 points_per_axis: int = 5, smoothing_length: float = 0.0,
+                 deposit: str = "linear"):
         if method not in METHODS:
             raise CouplingError(f"coupling.void_fraction = {method!r}: one of {list(METHODS)}")
+        if deposit not in DEPOSITS:
+            raise CouplingError(f"coupling.smoothing_deposit = {deposit!r}: one of "
+                                f"{list(DEPOSITS)}")
         self.msh, self.loc, self.method = msh, locator, method
+        self.linear = method == "smoothed" and deposit == "linear"
         self.alpha_min = alpha_min
         self.bound_hits = 0
         D0 = dx.functionspace(msh, dx.element("DG", msh, 0))
@@ -76,6 +88,8 @@ class VoidFraction:
         self.alpha.x.array[:] = 1.0
         self.rows = self.cells = np.zeros(0, dtype=np.int64)
         self.weights = np.zeros(0)
+        self.lam = np.zeros((0, 4))  # linear deposit: barycentric coordinates per row
+        self.lam_dofs = np.zeros((0, 4), dtype=np.int64)  # ... and the P1 dofs they go to
         self._int_forms = None
 
     # --- distribution -----------------------------------------------------------------------------
@@ -85,6 +99,9 @@ class VoidFraction:
         if self.method != "sample-points":
             rows = np.flatnonzero(cells >= 0)
             self.rows, self.cells, self.weights = rows, cells[rows], np.ones(len(rows))
+            if self.linear:
+                self.lam = self.loc.barycentric(x[rows], self.cells)
+                self.lam_dofs = self._p1_dofs[self.cells]
             return
         m = len(self.offsets)
         n = len(x)
@@ -134,7 +151,12 @@ class VoidFraction:
         self.alpha_p.x.array[self._dof] = ap
         self.alpha_p.x.scatter_forward()
         if self.method == "smoothed":
-            self._smooth()
+            if self.linear:
+                self._deposit(self.weights * vp)
+                self._solve(self._b, self._ap1)
+                self.alpha.x.array[:] = 1.0 - self._ap1.x.array
+            else:
+                self._smooth()
             a = self.alpha.x.array
         else:
             a = self.alpha.x.array
@@ -157,7 +179,9 @@ class VoidFraction:
         a[:] = 0.0
         a[self._sdof] = S
         self.source.x.scatter_forward()
-        if self.method == "smoothed":
+        if self.linear:
+            self._deposit_vector(-self.weights[:, None] * force[self.rows], self.source_s)
+        elif self.method == "smoothed":
             self.smooth_vector(self.source, self.source_s)
 
     def _set_drag_density(self, beta) -> np.ndarray:
@@ -179,15 +203,30 @@ class VoidFraction:
             a[self._sdof, k] = np.bincount(self.cells, weights=wb * v[self.rows, k],
                                            minlength=n_own) / self.volume
         self.KU.x.scatter_forward()
-        if self.method == "smoothed":
+        if self.linear:
+            self._deposit(wb)
+            self._solve(self._b, self.K_s)
+            self._deposit_vector(wb[:, None] * v[self.rows], self.KU_s)
+        elif self.method == "smoothed":
             self.smooth_scalar(self.K, self.K_s)
             self.smooth_vector(self.KU, self.KU_s)
 
     def smoothed_drag_density(self, beta) -> np.ndarray:
         """Σ w β / V_c smoothed like α_f (P1 dof values, kg/(m³ s); ``smoothed`` only)."""
-        self._set_drag_density(beta)
-        self.smooth_scalar(self.K, self.K_s)
+        wb = self._set_drag_density(beta)
+        if self.linear:
+            self._deposit(wb)
+            self._solve(self._b, self.K_s)
+        else:
+            self.smooth_scalar(self.K, self.K_s)
         return self.K_s.x.array
+
+    def seen(self, f) -> np.ndarray:
+        """(rows, 3): what each (particle, cell) row sees of the P1 vector field ``f`` through
+        the adjoint of the load, so that Σ β seen = ∫ K_s f dx: ``f`` at the centre (linear
+        deposit) or its cell mean (``cell_means``, by the caller, otherwise)."""
+        a = f.x.array.reshape(-1, 3)
+        return np.einsum("rk,rkc->rc", self.lam, a[self.lam_dofs])
 
     def fluid_terms(self):
         """(S, K, KU) as the fluid sees them: the cell-wise fields, or their smoothed P1
@@ -219,6 +258,7 @@ class VoidFraction:
         self._L = dx.form(self.alpha_p * psi * ufl.dx)
         self._b = dx.create_vector(self._L)
         self._ap1 = fem.Function(self._P1)
+        self._p1_dofs = dx.cell_dofs(self._P1)[: self.loc.n_owned].astype(np.int64)
         self._vector_forms = {}
         P1v = dx.functionspace(msh, dx.element("Lagrange", msh, 1, shape=(3,)))
         # what the fluid sees of the exchange: S, K, KU smoothed like α_f
@@ -238,6 +278,26 @@ class VoidFraction:
         if self._ksp.getConvergedReason() <= 0:
             raise CouplingError(f"void fraction smoothing: CG did not converge (reason "
                                 f"{self._ksp.getConvergedReason()})")
+        out.x.scatter_forward()
+
+    def _deposit(self, q) -> None:
+        """``self._b`` = Σ_rows q ψ(x_p): the row values q (particle volume, force component,
+        drag coefficient) loaded onto the P1 dofs of their cell by the centre's barycentric
+        coordinates, ghost contributions added to their owners."""
+        with self._b.localForm() as loc:
+            n = loc.getSize()
+            loc.array[:] = np.bincount(self.lam_dofs.ravel(), weights=(q[:, None] * self.lam).ravel(),
+                                       minlength=n)[:n] if len(q) else 0.0
+        self._b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+    def _deposit_vector(self, q, out) -> None:
+        """``out`` (P1 vector) = the smoothing of the row vectors q (rows, 3), component-wise."""
+        comp = self._ap1.copy()
+        a = out.x.array.reshape(-1, 3)
+        for i in range(3):
+            self._deposit(np.ascontiguousarray(q[:, i]))
+            self._solve(self._b, comp)
+            a[:, i] = comp.x.array
         out.x.scatter_forward()
 
     def _smooth(self) -> None:

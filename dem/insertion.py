@@ -1,8 +1,10 @@
 """Rate-controlled insertion of particles ("birth rate", as in EDEM and LIGGGHTS insert/stream).
 
-An :class:`Inserter` adds, between two times, the particles a constant rate would have let in:
-through a disk (each particle placed where it would be had it crossed the disk at a random
-moment of the interval, moving with the insertion velocity), or at random in a box.  Positions
+An :class:`Inserter` adds, at the start of an interval, the particles a constant rate lets in
+over it: through a disk (each particle placed upstream of the disk, where it is now if it
+crosses the disk at a random moment of the interval, moving with the insertion velocity: at the
+interval's end the stream fills the space behind the disk uniformly, as LIGGGHTS' insert/stream
+does from its extruded volume), or at random in a box.  Positions
 never overlap existing or new particles; what cannot be placed is carried over to the next call
 and counted.  Random numbers come from one seeded generator whose state is checkpointed.
 """
@@ -124,12 +126,16 @@ class Inserter:
             return lo + rng.random((k, 3)) * (hi - lo)
         r = reg.radius * np.sqrt(rng.random(k))
         phi = 2 * np.pi * rng.random(k)
-        travelled = rng.random(k) * (self.velocity @ self._n) * dt
+        # crosses the disk within the coming interval: now up to v_n dt upstream of it (placed
+        # downstream instead, the space within v_n dt behind the disk would be empty at the
+        # interval's end, when the fluid sees the particles; a void of the step's thickness)
+        travelled = -rng.random(k) * (self.velocity @ self._n) * dt
         return (np.asarray(reg.centre, float) + np.outer(r * np.cos(phi), self._t1)
                 + np.outer(r * np.sin(phi), self._t2) + np.outer(travelled, self._n))
 
     def insert(self, particles, dt: float) -> int:
-        """Insert what the rate owes over an interval ``dt``; returns how many were placed."""
+        """Insert what the rate owes over the coming interval ``dt``; returns how many were
+        placed."""
         self.owed += self.rate * dt
         k = int(self.owed)
         if k == 0:

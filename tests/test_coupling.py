@@ -7,12 +7,14 @@ import os
 
 import numpy as np
 import pytest
+import ufl
 from scipy.optimize import brentq
 
 from coupling.errors import CouplingError
 from coupling.forces import beetstra, di_felice, gidaspow, rong, schiller_naumann
 from coupling.locate import Locator
 from coupling.manager import CouplingConfig, CouplingManager
+from coupling.voidfraction import VoidFraction
 from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet
 from fem_fluid import _dolfinx as dx
 from fem_fluid.boundary import NoSlip, Outlet, Slip, VelocityInlet
@@ -84,6 +86,47 @@ def test_a_random_walk_needs_a_turbulence_model(comm):
         CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, FluidParams(dt=1e-3),
                         {k: NoSlip() for k in tm.facet_names}, dem,
                         CouplingConfig(dispersion="random-walk"))
+
+
+# --- the void fraction ---------------------------------------------------------------------------------
+def _alpha_steps(comm, deposit, steps):
+    """A 1 mm sphere moved in ``steps`` equal steps along the box's diagonal (through ~15 cells
+    of 3.3 mm and, on 2 ranks, across the partition), α_f smoothed over 2 mm: the largest
+    change of α_f at a node in one step, and the largest error of ∫(1 - α_f) dx against V_p."""
+    tm = _box(comm)
+    loc = Locator(tm.mesh)
+    vf = VoidFraction(tm.mesh, loc, "smoothed", smoothing_length=2e-3, deposit=deposit)
+    r = np.array([5e-4])
+    vp = 4 / 3 * math.pi * r[0] ** 3
+    form = dx.form((1 - vf.alpha) * ufl.dx)
+    path = np.linspace([0.003, 0.004, 0.006], [0.017, 0.016, 0.034], steps + 1)
+    cells = np.full(1, -1)
+    jump = err = 0.0
+    old = None
+    for x in path:
+        cells = loc.claim(loc.update(x[None], cells, shared=True))
+        vf.distribute(x[None], r, cells)
+        vf.update_alpha(r)
+        a = vf.alpha.x.array.copy()
+        if old is not None:
+            jump = max(jump, comm.allreduce(np.abs(a - old).max(initial=0.0), op=dx.MPI.MAX))
+        old = a
+        err = max(err, abs(comm.allreduce(dx.dolfinx.fem.assemble_scalar(form)) / vp - 1))
+    return jump, err
+
+
+@pytest.mark.mpi
+def test_linear_deposit_moves_the_void_fraction_continuously(comm):
+    """With the ``linear`` load α_f changes in one step by O(step / cell): halving the step
+    halves the largest nodal change (ratio 0.5, measured 0.50); with the ``cell`` load a centre
+    crossing a face moves α_f by a finite amount however small the step (ratio 1.00), which
+    enters ∂α_f/∂t as a pulse of 1/Δt.  Both keep the particle's volume to the CG tolerance, on
+    1 and on 2 ranks (ghost nodes added to their owners)."""
+    for deposit, lo, hi in (("linear", 0.4, 0.6), ("cell", 0.85, 1.15)):
+        j1, e1 = _alpha_steps(comm, deposit, 60)
+        j2, e2 = _alpha_steps(comm, deposit, 120)
+        assert lo < j2 / j1 < hi, (deposit, j1, j2)
+        assert max(e1, e2) < 1e-8
 
 
 # --- a settling sphere ---------------------------------------------------------------------------------
@@ -384,7 +427,8 @@ def _bed(comm, method, velocities, steps=25, drag="explicit", dt=2e-4):
 @pytest.mark.parametrize("method, tol", [("smoothed", 0.01), ("sample-points", 0.03)])
 def test_fixed_bed_pressure_drop_is_ergun(comm, method, tol):
     """Re_p = 0.5 and 25 (viscous and inertial Ergun terms), Gidaspow drag, model A: Δp/L within
-    3 % of Ergun (measured: smoothed 0.1 %, sample points 1.1-1.6 %); the source
+    3 % of Ergun (measured: smoothed -0.4 % and -0.5 %, with the cell load -0.6 %; sample points
+    1.1-1.6 %); the source
     integral balances the particle forces to round-off, on 1 and on 2 ranks (sample points
     straddle the rank boundary there)."""
     for err, balance in _bed(comm, method, (1e-3, 5e-2)):
@@ -514,7 +558,8 @@ def test_the_continuity_exchange_lets_a_dense_bed_settle_calmly(tmp_path):
 @pytest.mark.mpi
 def test_implicit_drag_takes_ten_times_the_explicit_limit(comm):
     """dt_f = 2 ms, 5-10x beyond the explicit source's limit: stable, Ergun within 3 % (the
-    particles see the cell-mean velocity here; measured -0.8 %, -1.2 % after 16 steps), and
+    particles see the smoothed velocity here; measured -0.6 %, -1.0 % after 16 steps, with the
+    cell load -0.8 %, -1.2 %), and
     the fluid is given the particles' drag to round-off (measured 4e-14)."""
     for err, balance in _bed(comm, "smoothed", (1e-3, 5e-2), steps=16, drag="implicit", dt=2e-3):
         assert abs(err) < 0.03
