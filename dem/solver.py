@@ -195,6 +195,7 @@ class DEMSolver:
         self._cap = cap
 
     _n_list = 0  # particles covered by the current neighbour list
+    bounds = None  # no list built yet (a run may start, and stay, without particles)
 
     def _check_materials(self) -> None:
         ps = self.particles
@@ -343,7 +344,8 @@ class DEMSolver:
     def _ensure_list(self) -> np.ndarray | None:
         """Rebuild the neighbour list if particles were added since it was built; returns the
         row permutation of the rebuild (None if there was none)."""
-        if self._n_list != self.particles.n or self.hist.shape[0] != len(self.nbr):
+        if (self.bounds is None or self._n_list != self.particles.n
+                or self.hist.shape[0] != len(self.nbr)):
             self._check_materials()
             order = self._rebuild()
             self._forces_current = False

@@ -31,6 +31,23 @@ def test_insertion_through_a_disk_keeps_the_rate_and_never_overlaps():
     assert 2e-4 <= 2 * r.min() and 2 * r.max() <= 4e-4
 
 
+def test_a_solver_without_particles_advances_and_takes_them_in_later():
+    """A stream with nothing inserted yet (a run with a rate of 0, or before the first one is
+    due): the DEM advances empty, then moves what comes in."""
+    ps = ParticleSet()
+    s = DEMSolver(ps, MT)
+    s.advance(5, 1e-6, force=True)
+    ins = Inserter(Disk((0, 0, 0), (0, 0, 1), 5e-3), rate=1e6, velocity=(0, 0, 1.0),
+                   size=SizeDistribution("constant", d=2e-4), density=2500, seed=1)
+    ins.insert(ps, 1e-5)
+    z0 = ps.view("x")[:, 2][np.argsort(ps.view("gid"))]
+    assert ps.n == 10 and np.all((z0 <= 0) & (z0 >= -1e-5))  # upstream: they cross in 1e-5 s
+    s.advance(10, 1e-6, force=True)
+    assert np.all(ps.view("v")[:, 2] == 1.0)  # no gravity, no contacts: the stream coasts
+    z = ps.view("x")[:, 2][np.argsort(ps.view("gid"))]  # rows are re-sorted by the list
+    assert np.allclose(z, z0 + 1e-5, rtol=0, atol=1e-15) and np.all(z >= 0)
+
+
 def test_insertion_into_a_full_box_carries_the_shortfall_over():
     ps = ParticleSet()
     ins = Inserter(Box((0, 0, 0), (1e-3, 1e-3, 1e-3)), rate=1e6, velocity=(0, 0, 0),
