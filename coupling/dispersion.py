@@ -47,9 +47,10 @@ class RandomWalk:
                     u_rel: np.ndarray, tau_p: np.ndarray, dt: float = 0.0) -> np.ndarray:
         """u' (n, 3) of the particles ``gid`` at time ``t``, held for the coupling step ``dt``;
         those whose eddy has expired meet a new one, from the local k, ε (floored at 0),
-        |u - v| ``u_rel`` and Stokes time ``tau_p``.  An eddy shorter than the step (near walls,
-        where ε is large) is felt for the whole step, so its amplitude is scaled by
-        √(t_int/dt): the dispersion u'² t_int per eddy stays right."""
+        |u - v| ``u_rel`` and Stokes time ``tau_p``.  With ``dt`` an eddy is felt for the whole
+        steps nearest its interaction time t_int (at least one: near walls, where ε is large,
+        eddies are shorter than the step), its amplitude scaled by √(t_int/(m dt)): the
+        dispersion u'² t_int per eddy stays right."""
         self._grow(int(gid.max()) + 1 if len(gid) else 0)
         idx = np.flatnonzero(self.t_end[gid] <= t)
         new = gid[idx]
@@ -66,10 +67,18 @@ class RandomWalk:
             t_int = np.minimum(tau_e, t_cross)
             amp = np.sqrt(2.0 * kk / 3.0)
             if dt > 0:
-                amp = amp * np.sqrt(np.minimum(1.0, t_int / dt))
-                self.short_eddies += int(np.count_nonzero(t_int < dt))
+                # an eddy is felt for whole steps: the nearest number m >= 1 of them, its
+                # amplitude scaled by √(t_int / (m dt)) so that u'² t_int, the dispersion it
+                # gives, stays right (held to the first step boundary after t_int instead, each
+                # eddy lasted dt/2 too long on average: D 25 % high at t_int = 2 dt)
+                x = t_int / dt
+                m = np.maximum(1.0, np.floor(x + 0.5))
+                amp = amp * np.sqrt(np.where(np.isfinite(x), x / m, 1.0))
+                self.short_eddies += int(np.count_nonzero(x < 1.0))
+                self.t_end[new] = t + (m - 0.5) * dt  # ends between the m-th and next boundary
+            else:
+                self.t_end[new] = t + t_int
             self.u_prime[new] = zeta * amp[:, None]
-            self.t_end[new] = t + t_int
             self.eddies += len(new)
         return self.u_prime[gid]
 

@@ -446,8 +446,10 @@ class CouplingManager:
             tau_p = ps.mass[:n] / (3 * np.pi * self.mu * 2 * ps.radius[:n]
                                    * self.config.coarse_graining**2)
             u_rel = np.linalg.norm(u - ps.v[:n], axis=1)
-            u_prime = self.walk.fluctuation(self.dem.t, ps.gid[:n], ke[:, 0], ke[:, 1], u_rel,
-                                            tau_p, dt_f)
+            sel = np.flatnonzero(inside)  # no eddies outside the fluid (a stream before its inlet)
+            u_prime = np.zeros((n, 3))
+            u_prime[sel] = self.walk.fluctuation(self.dem.t, ps.gid[:n][sel], ke[sel, 0],
+                                                 ke[sel, 1], u_rel[sel], tau_p[sel], dt_f)
             u = u + u_prime
         t1 = time.perf_counter()
         T.fields += t1 - t0

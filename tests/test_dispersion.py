@@ -6,14 +6,16 @@ import pytest
 from coupling.dispersion import C_MU, T_L_COEFF, RandomWalk
 
 
-@pytest.mark.parametrize("steps_per_eddy", [20, 0.25])
+@pytest.mark.parametrize("steps_per_eddy", [20, 2.5, 1.5, 0.25])
 def test_tracers_spread_with_the_eddy_diffusivity(steps_per_eddy):
     """Tracers (no slip, so no eddy crossing) in homogeneous turbulence: each velocity component
     has variance 2k/3 and ⟨x_i²⟩ = 2 D t with D = (2k/3) T_L, T_L = 0.15 k/ε (Taylor 1921: the
     eddies last τ_e = 2 T_L, so x is a sum of t/τ_e independent steps u' τ_e).  20,000 tracers x
     3 components: the variance estimates scatter by about sqrt(2/60000) = 0.6 %; 3 % is 5 sigma.
     With eddies 4x shorter than the step (near a wall) the weaker, step-long fluctuation keeps the
-    same diffusivity."""
+    same diffusivity.  Eddies of 2.5 and 1.5 steps are felt for 3 and 2 steps, weaker by
+    √(2.5/3) and √(1.5/2): held to the first step boundary after their end at full strength
+    instead, they overstated D by 19 % and 33 % (measured)."""
     k, eps = 2.0, 300.0
     n = 20000
     walk = RandomWalk(seed=1)
@@ -29,10 +31,11 @@ def test_tracers_spread_with_the_eddy_diffusivity(steps_per_eddy):
         if i % max(int(steps_per_eddy), 1) == 0:
             var_u.append(np.mean(u**2))
         x += u * dt
-    assert np.mean(var_u) == pytest.approx(2 * k / 3 * min(1.0, steps_per_eddy), rel=0.01)
+    held = max(1.0, np.floor(steps_per_eddy + 0.5))  # whole steps an eddy is felt for
+    assert np.mean(var_u) == pytest.approx(2 * k / 3 * steps_per_eddy / held, rel=0.01)
     D = 2 * k / 3 * T_L
     assert np.mean(x**2) / (2 * steps * dt) == pytest.approx(D, rel=0.03)
-    assert walk.eddies == pytest.approx(n * steps / max(steps_per_eddy, 1), rel=0.01)
+    assert walk.eddies == n * int(np.ceil(steps / held))
 
 
 def test_a_fast_particle_crosses_the_eddy_before_it_decays():
