@@ -112,6 +112,10 @@ class CouplingConfig:
     advanced that long (steps of ``spinup_dt``, default the fluid's dt) before the particles
     move, so that they enter a developed flow (the clock then starts the particles at that
     time; a turbulent device flow from rest takes several through-flow times).
+    ``spinup_settle``: the last that many seconds of the spin-up are taken at the fluid's own
+    step (fluid.dt) instead of ``spinup_dt``, so that the flow has adjusted to the step before
+    the particles enter (a flow spun up at a long step is damped by it, and its stabilisation is
+    another; after the change of step it takes tens of milliseconds to recover in the device).
     ``dispersion``: ``none`` or ``random-walk`` (the particles feel eddy fluctuations drawn from
     the k-ε model's k and ε, :mod:`coupling.dispersion`), seeded by ``dispersion_seed``.
     ``exchange`` (two- and four-way): what the particles see over a fluid step: ``held``, the
@@ -146,6 +150,7 @@ class CouplingConfig:
     drag: str = "explicit"
     spinup_time: float = 0.0
     spinup_dt: float = 0.0
+    spinup_settle: float = 0.0
     dispersion: str = "none"
     dispersion_seed: int = 0
     exchange: str = "held"
@@ -167,6 +172,8 @@ class CouplingConfig:
              "'explicit' or 'implicit'")
         _req(self.spinup_time >= 0, "spinup_time", self.spinup_time, "must be >= 0 (s)")
         _req(self.spinup_dt >= 0, "spinup_dt", self.spinup_dt, "must be >= 0 (s; 0: fluid.dt)")
+        _req(0 <= self.spinup_settle <= self.spinup_time, "spinup_settle", self.spinup_settle,
+             f"must be in [0, spinup_time = {self.spinup_time}] (s)")
         _req(self.dispersion in DISPERSION, "dispersion", self.dispersion,
              f"one of {list(DISPERSION)}")
         _req(self.exchange in EXCHANGES, "exchange", self.exchange, f"one of {list(EXCHANGES)}")
@@ -401,10 +408,14 @@ class CouplingManager:
             raise CouplingError("coupling.spinup_time: a steady fluid needs no spin-up "
                                 "(set fluid.steady = false or spinup_time = 0)")
         dt = c.spinup_dt or self.fluid.params.dt
-        n = max(1, int(round(c.spinup_time / dt)))
+        dt_f = self.fluid.params.dt
+        n2 = int(round(c.spinup_settle / dt_f))  # the last part at the coupled step
+        n1 = max(1, int(round((c.spinup_time - n2 * dt_f) / dt))) if c.spinup_time > n2 * dt_f \
+            else 0
+        n = n1 + n2
         t0 = time.perf_counter()
         for i in range(1, n + 1):
-            self.fluid.step(dt)
+            self.fluid.step(dt if i <= n1 else dt_f)
             if progress:
                 progress(i, n)
         self.times.fluid += time.perf_counter() - t0

@@ -202,6 +202,24 @@ def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pr
     return np.array(t), np.array(v), cm, owners
 
 
+def test_the_spin_up_settles_at_the_coupled_step(comm):
+    """``spinup_settle``: the spin-up's last part is taken at fluid.dt, so the particles enter a
+    flow already stepped as the coupled run steps it (time and step count exact)."""
+    tm = _box(comm)
+    ps = ParticleSet()
+    ps.add([(0.01, 0.01, 0.02)], radius=5e-5, density=RHO_P)
+    dem = DEMSolver(ps, _materials(), gravity=G, pair_contacts=False)
+    params = FluidParams(density=1000.0, viscosity=1e-3, dt=1e-3, scheme="bdf1", gravity=G)
+    cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params,
+                         {k: NoSlip() for k in tm.facet_names}, dem,
+                         CouplingConfig(spinup_time=0.01, spinup_dt=2e-3, spinup_settle=4e-3))
+    assert cm.spin_up() == 3 + 4
+    assert cm.fluid.t == pytest.approx(0.01, abs=1e-15) and dem.t == cm.fluid.t
+    assert cm.fluid._dt_prev == 1e-3
+    with pytest.raises(CouplingError, match="spinup_settle"):
+        CouplingConfig(spinup_time=0.01, spinup_settle=0.02)
+
+
 def _terminal_sn(d, mu, rho=1000.0, rho_p=RHO_P):
     def balance(v):
         re = rho * d * v / mu
