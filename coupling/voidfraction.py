@@ -292,10 +292,14 @@ class VoidFraction:
 
     def _deposit_vector(self, q, out) -> None:
         """``out`` (P1 vector) = the smoothing of the row vectors q (rows, 3), component-wise."""
+        self._components(lambda i: self._deposit(np.ascontiguousarray(q[:, i])), out)
+
+    def _components(self, load, out) -> None:
+        """``out`` (P1 vector): per component i, ``load(i)`` fills ``self._b``, then the solve."""
         comp = self._ap1.copy()
         a = out.x.array.reshape(-1, 3)
         for i in range(3):
-            self._deposit(np.ascontiguousarray(q[:, i]))
+            load(i)
             self._solve(self._b, comp)
             a[:, i] = comp.x.array
         out.x.scatter_forward()
@@ -314,13 +318,7 @@ class VoidFraction:
             psi = ufl.TestFunction(self._P1)
             forms = [dx.form(f[i] * psi * ufl.dx) for i in range(3)]
             self._vector_forms[id(f)] = forms
-        comp = self._ap1.copy()
-        a = out.x.array.reshape(-1, 3)
-        for i, L in enumerate(forms):
-            dx.assemble_vector(self._b, L)
-            self._solve(self._b, comp)
-            a[:, i] = comp.x.array
-        out.x.scatter_forward()
+        self._components(lambda i: dx.assemble_vector(self._b, forms[i]), out)
 
     def smooth_scalar(self, f, out) -> None:
         L = self._vector_forms.get(id(f))
