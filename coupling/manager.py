@@ -409,9 +409,9 @@ class CouplingManager:
                                 "(set fluid.steady = false or spinup_time = 0)")
         dt = c.spinup_dt or self.fluid.params.dt
         dt_f = self.fluid.params.dt
-        n2 = int(round(c.spinup_settle / dt_f))  # the last part at the coupled step
-        n1 = max(1, int(round((c.spinup_time - n2 * dt_f) / dt))) if c.spinup_time > n2 * dt_f \
-            else 0
+        n2 = round(c.spinup_settle / dt_f)  # the last part at the coupled step
+        n1 = round(max(0.0, c.spinup_time - n2 * dt_f) / dt)
+        n1 += n1 + n2 == 0  # at least one step
         n = n1 + n2
         t0 = time.perf_counter()
         for i in range(1, n + 1):

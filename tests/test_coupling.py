@@ -216,6 +216,12 @@ def test_the_spin_up_settles_at_the_coupled_step(comm):
     assert cm.spin_up() == 3 + 4
     assert cm.fluid.t == pytest.approx(0.01, abs=1e-15) and dem.t == cm.fluid.t
     assert cm.fluid._dt_prev == 1e-3
+    whole = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params,
+                            {k: NoSlip() for k in tm.facet_names},
+                            DEMSolver(ParticleSet(), _materials(), gravity=G, pair_contacts=False),
+                            CouplingConfig(spinup_time=0.003, spinup_dt=2e-3,
+                                           spinup_settle=0.003))
+    assert whole.spin_up() == 3  # all of it at the coupled step, no stray long one
     with pytest.raises(CouplingError, match="spinup_settle"):
         CouplingConfig(spinup_time=0.01, spinup_settle=0.02)
 
