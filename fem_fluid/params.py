@@ -30,7 +30,8 @@ class Stabilisation:
     the Jacobian, costs Newton iterations (about 1.8x the solve time on DFG 2D-1).
     ``time_scale``: whether τ_M holds the time step, ``step`` ((2/Δt)², Bazilevs et al. 2007) or
     ``none`` (the steady τ_M: advection and diffusion only).  With ``step`` τ_M -> Δt/2 at small
-    Courant numbers, so the stabilised solution depends on Δt (Hsu et al. 2010, CMAME 199:828)."""
+    Courant numbers, so the stabilised solution depends on Δt (Hsu et al. 2010, CMAME 199:828).
+    It applies to the k-ε equations' SUPG too."""
 
     supg: bool | None = None
     pspg: bool | None = None

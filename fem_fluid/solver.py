@@ -273,7 +273,8 @@ class FluidSolver:
         walls = [(facets, spec) for _, spec, facets in self.bc.wall_functions]
         return KEpsilon(msh, u, p.turbulence, p.density, p.viscosity, alpha=alpha,
                         dirichlet=dirichlet, walls=walls, u_tau=self.bc.u_tau, k0=k0, eps0=e0,
-                        consts=c, mu_t=self.eddy_viscosity)
+                        consts=c, mu_t=self.eddy_viscosity,
+                        time_scale=p.stabilisation.time_scale)
 
     def _pressure_pin(self):
         """Fix the pressure at one dof when no boundary sets its level (pure velocity BCs).

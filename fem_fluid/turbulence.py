@@ -160,11 +160,12 @@ class KEpsilon:
         consts: override of the model constants.
         mu_t: a DG0 Function to hold the eddy viscosity (e.g. the one the fluid solver's forms
             use); a new one if None.
+        time_scale: whether SUPG's τ holds the time step, as ``Stabilisation.time_scale``.
     """
 
     def __init__(self, msh, u, model: str, rho: float, mu: float, alpha=None, dirichlet=(),
                  walls=(), u_tau=None, k0: float = 1e-4, eps0: float = 1e-4,
-                 consts: Constants | None = None, mu_t=None):
+                 consts: Constants | None = None, mu_t=None, time_scale: str = "step"):
         self.msh, self.model = msh, model
         self.nu, self.rho, self.mu = mu / rho, rho, mu
         c = consts or constants(model)
@@ -211,7 +212,8 @@ class KEpsilon:
                  + a_ * reaction * trial * phi) * dxq
             L = (rho_c * a_ * self.inv_dt * old * phi + a_ * source * phi) * dxq
             nu = D / rho_c
-            tau = ((2.0 * self.inv_dt) ** 2 + 4.0 * ufl.dot(u, u) / h**2
+            inv_dt = self.inv_dt if time_scale == "step" else 0.0  # as the flow's τ_M
+            tau = ((2.0 * inv_dt) ** 2 + 4.0 * ufl.dot(u, u) / h**2
                    + 9.0 * (4.0 * nu / h**2) ** 2) ** -0.5
             w = tau * ufl.dot(u, ufl.grad(phi))
             # residual of the linear equation, per unit ρα (diffusion drops out in P1 cells)
