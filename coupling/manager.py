@@ -114,8 +114,9 @@ class CouplingConfig:
     time; a turbulent device flow from rest takes several through-flow times).
     ``spinup_settle``: the last that many seconds of the spin-up are taken at the fluid's own
     step (fluid.dt) instead of ``spinup_dt``, so that the flow has adjusted to the step before
-    the particles enter (a flow spun up at a long step is damped by it, and its stabilisation is
-    another; after the change of step it takes tens of milliseconds to recover in the device).
+    the particles enter (with ``fluid.stabilisation.time_scale = "step"`` the stabilisation
+    changes with the step, and the device flow then takes more than 20 ms to settle; with
+    ``"none"`` it does not move at the change, see README).
     ``dispersion``: ``none`` or ``random-walk`` (the particles feel eddy fluctuations drawn from
     the k-ε model's k and ε, :mod:`coupling.dispersion`), seeded by ``dispersion_seed``.
     ``exchange`` (two- and four-way): what the particles see over a fluid step: ``held``, the
