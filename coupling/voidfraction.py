@@ -152,8 +152,7 @@ class VoidFraction:
         self.alpha_p.x.scatter_forward()
         if self.method == "smoothed":
             if self.linear:
-                self._deposit(self.weights * vp)
-                self._solve(self._b, self._ap1)
+                self._deposit_scalar(self.weights * vp, self._ap1)
                 self.alpha.x.array[:] = 1.0 - self._ap1.x.array
             else:
                 self._smooth()
@@ -204,8 +203,7 @@ class VoidFraction:
                                            minlength=n_own) / self.volume
         self.KU.x.scatter_forward()
         if self.linear:
-            self._deposit(wb)
-            self._solve(self._b, self.K_s)
+            self._deposit_scalar(wb, self.K_s)
             self._deposit_vector(wb[:, None] * v[self.rows], self.KU_s)
         elif self.method == "smoothed":
             self.smooth_scalar(self.K, self.K_s)
@@ -215,8 +213,7 @@ class VoidFraction:
         """Σ w β / V_c smoothed like α_f (P1 dof values, kg/(m³ s); ``smoothed`` only)."""
         wb = self._set_drag_density(beta)
         if self.linear:
-            self._deposit(wb)
-            self._solve(self._b, self.K_s)
+            self._deposit_scalar(wb, self.K_s)
         else:
             self.smooth_scalar(self.K, self.K_s)
         return self.K_s.x.array
@@ -289,6 +286,11 @@ class VoidFraction:
             loc.array[:] = np.bincount(self.lam_dofs.ravel(), weights=(q[:, None] * self.lam).ravel(),
                                        minlength=n)[:n] if len(q) else 0.0
         self._b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+    def _deposit_scalar(self, q, out) -> None:
+        """``out`` (P1) = the smoothing of the row values q (rows,)."""
+        self._deposit(q)
+        self._solve(self._b, out)
 
     def _deposit_vector(self, q, out) -> None:
         """``out`` (P1 vector) = the smoothing of the row vectors q (rows, 3), component-wise."""
