@@ -28,20 +28,31 @@ class Stabilisation:
     (lumped-L2-projected) velocity gradient.  Off by default: it raises the L2 velocity order of
     P1-P1 in viscous-dominated flow (Ethier-Steinman at ν = 1: 1.47 -> 1.88) but, being lagged in
     the Jacobian, costs Newton iterations (about 1.8x the solve time on DFG 2D-1).
-    ``time_scale``: whether τ_M holds the time step, ``step`` ((2/Δt)², Bazilevs et al. 2007) or
-    ``none`` (the steady τ_M: advection and diffusion only).  With ``step`` τ_M -> Δt/2 at small
-    Courant numbers, so the stabilised solution depends on Δt (Hsu et al. 2010, CMAME 199:828).
-    It applies to the k-ε equations' SUPG too."""
+    ``time_scale``: the time scale T in τ_M's (2/T)²: ``step`` (T = Δt, Bazilevs et al. 2007),
+    ``none`` (the steady τ_M: advection and diffusion only) or a number of seconds (a fixed T).
+    With ``step`` τ_M -> Δt/2 at small Courant numbers, so the stabilised solution depends on Δt
+    (Hsu et al. 2010, CMAME 199:828); ``none`` leaves τ_M = h/(2|u|) unbounded where the flow
+    is at rest (an impulsive start); a fixed T bounds τ_M by T/2 and is the same problem at every
+    step (a scene that spins up at a coarse step sets T to it).  It applies to the k-ε
+    equations' SUPG too."""
 
     supg: bool | None = None
     pspg: bool | None = None
     lsic: bool | None = None
     viscous_recovery: bool = False
-    time_scale: str = "step"
+    time_scale: str | float = "step"
 
     def __post_init__(self):
-        require(self.time_scale in TIME_SCALES, "time_scale", self.time_scale,
-                f"one of {TIME_SCALES}")
+        t = self.time_scale
+        number = isinstance(t, (int, float)) and not isinstance(t, bool)
+        require((number and math.isfinite(t) and t > 0) or (not number and t in TIME_SCALES),
+                "time_scale", t, f"one of {TIME_SCALES} or a time in seconds > 0")
+
+    def inverse_time_scale(self) -> float | None:
+        """The fixed 1/T of τ_M's (2/T)² (0 with ``none``), or None with ``step`` (1/Δt)."""
+        if self.time_scale == "step":
+            return None
+        return 0.0 if self.time_scale == "none" else 1.0 / float(self.time_scale)
 
     def resolved(self, element: str) -> "Stabilisation":
         on = element == "P1-P1"

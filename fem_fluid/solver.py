@@ -171,6 +171,9 @@ class FluidSolver:
         u_k, _ = ufl.split(self.w_k)
 
         self.inv_dt = fem.Constant(msh, dx.ScalarType(0.0 if params.steady else 1.0 / params.dt))
+        inv_t = params.stabilisation.inverse_time_scale()  # a Constant: any T, one compiled form
+        self.inv_time_scale = (self.inv_dt if inv_t is None
+                               else fem.Constant(msh, dx.ScalarType(inv_t)))
         self.bdf = [fem.Constant(msh, dx.ScalarType(c)) for c in (1.0, -1.0, 0.0)]
         dudt = dalpha_dt = None
         if transient:
@@ -207,8 +210,7 @@ class FluidSolver:
             if fb is not None:
                 F += fb
             if stab.supg or stab.pspg or stab.lsic:
-                tau_m = vans.tau_momentum(u_k, h, nu,
-                                          self.inv_dt if stab.time_scale == "step" else 0.0)
+                tau_m = vans.tau_momentum(u_k, h, nu, self.inv_time_scale)
                 dxs = vans.stabilisation_measure(2 * ku + dx.geometry_degree(msh) - 1)
             if stab.supg or stab.pspg:
                 R_m = vans.momentum_residual(model, self.rho_c, mu_eff, a, u, u_adv, p, dudt,
@@ -274,7 +276,7 @@ class FluidSolver:
         return KEpsilon(msh, u, p.turbulence, p.density, p.viscosity, alpha=alpha,
                         dirichlet=dirichlet, walls=walls, u_tau=self.bc.u_tau, k0=k0, eps0=e0,
                         consts=c, mu_t=self.eddy_viscosity,
-                        time_scale=p.stabilisation.time_scale)
+                        inv_time_scale=p.stabilisation.inverse_time_scale())
 
     def _pressure_pin(self):
         """Fix the pressure at one dof when no boundary sets its level (pure velocity BCs).

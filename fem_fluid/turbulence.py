@@ -160,12 +160,14 @@ class KEpsilon:
         consts: override of the model constants.
         mu_t: a DG0 Function to hold the eddy viscosity (e.g. the one the fluid solver's forms
             use); a new one if None.
-        time_scale: whether SUPG's τ holds the time step, as ``Stabilisation.time_scale``.
+        inv_time_scale: the fixed 1/T of SUPG's τ, as the flow's τ_M has it
+            (``Stabilisation.inverse_time_scale``); None: 1/Δt.
     """
 
     def __init__(self, msh, u, model: str, rho: float, mu: float, alpha=None, dirichlet=(),
                  walls=(), u_tau=None, k0: float = 1e-4, eps0: float = 1e-4,
-                 consts: Constants | None = None, mu_t=None, time_scale: str = "step"):
+                 consts: Constants | None = None, mu_t=None,
+                 inv_time_scale: float | None = None):
         self.msh, self.model = msh, model
         self.nu, self.rho, self.mu = mu / rho, rho, mu
         c = consts or constants(model)
@@ -177,6 +179,8 @@ class KEpsilon:
         for f, v in ((self.k, k0), (self.k_n, k0), (self.eps, eps0), (self.eps_n, eps0)):
             f.x.array[:] = v
         self.inv_dt = fem.Constant(msh, dx.ScalarType(1.0))
+        inv_t = (self.inv_dt if inv_time_scale is None
+                 else fem.Constant(msh, dx.ScalarType(inv_time_scale)))
         a_ = 1.0 if alpha is None else alpha
         rho_c = fem.Constant(msh, dx.ScalarType(rho))
         mu_c = fem.Constant(msh, dx.ScalarType(mu))
@@ -212,7 +216,7 @@ class KEpsilon:
                  + a_ * reaction * trial * phi) * dxq
             L = (rho_c * a_ * self.inv_dt * old * phi + a_ * source * phi) * dxq
             nu = D / rho_c
-            inv_dt = self.inv_dt if time_scale == "step" else 0.0  # as the flow's τ_M
+            inv_dt = inv_t
             tau = ((2.0 * inv_dt) ** 2 + 4.0 * ufl.dot(u, u) / h**2
                    + 9.0 * (4.0 * nu / h**2) ** 2) ** -0.5
             w = tau * ufl.dot(u, ufl.grad(phi))

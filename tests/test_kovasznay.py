@@ -57,13 +57,14 @@ def test_unstabilised_p1p1_fails_where_stabilised_works(comm):
         assert ep0 > 100 * ep
 
 
-@pytest.mark.parametrize("time_scale, moves", [("none", False), ("step", True)])
+@pytest.mark.parametrize("time_scale, moves", [("none", False), (1e-3, False), ("step", True)])
 def test_a_steady_solution_is_a_fixed_point_of_the_step_only_with_the_dt_free_tau(comm,
                                                                                    time_scale,
                                                                                    moves):
     """Kovasznay's steady P1-P1 solution taken as the state of a transient solver: one BDF1 step
     of 1e-3 (2/Δt above 2|u|/h and 36ν/h² tenfold) keeps it to the steady solve's own
-    convergence when τ_M holds no Δt (relative change of (u, p) 1.3e-7), and changes it
+    convergence when τ_M holds no Δt (relative change of (u, p) 1.3e-7) or a fixed T (here
+    T = Δt itself: the steady solve has the same τ_M), and changes it
     entirely when τ_M holds (2/Δt)² (2.0: τ_M -> Δt/2 weakens PSPG about fiftyfold; after 20
     such steps the pressure's L2 error is 0.20 against the steady 0.06, while at Δt = 0.1 both
     read 0.05-0.06: the small-step instability of Hsu et al. 2010)."""

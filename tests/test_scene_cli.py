@@ -129,6 +129,8 @@ BED = os.path.join(ROOT, "scenes", "packed_bed.toml")
      ["coupling.smoothing_deposit", "nodal", "linear", "cell"]),
     ('[fluid.boundaries', '[fluid.stabilisation]\ntime_scale = "zero"\n[fluid.boundaries',
      ["fluid.stabilisation.time_scale", "zero", "step", "none"]),
+    ('[fluid.boundaries', '[fluid.stabilisation]\ntime_scale = -1.0e-3\n[fluid.boundaries',
+     ["fluid.stabilisation.time_scale", "-0.001", "seconds > 0"]),
     ('pair = ["glass", "glass"]', 'pair = ["glass", "steel"]',
      ["particles.interactions[0].pair", "steel", "glass"]),
     ('diameter = 5.0e-4', 'diameter = -1.0', ["particles.lattice[0].diameter", "-1.0"]),
