@@ -51,7 +51,18 @@ def cached(kind: str, build, params: dict, path: str | None = None, verbose: boo
         os.close(fd)
         try:
             gmsh.write(tmp)
-            os.replace(tmp, target)
+            if path is None:
+                # gmsh's HXT is not repeatable (a device mesh: 88.2k-88.9k tets in four runs;
+                # two sweep jobs meshing the medium one at once got 22,068 and 22,123), so
+                # processes meshing one key at once must all take the file that lands first
+                try:
+                    os.link(tmp, target)
+                except FileExistsError:
+                    pass
+                except OSError:  # a file system without hard links
+                    os.replace(tmp, target)
+            else:
+                os.replace(tmp, target)
         finally:
             if os.path.exists(tmp):
                 os.unlink(tmp)

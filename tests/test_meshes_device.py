@@ -3,6 +3,7 @@
 and the DEM wall triangles against the fluid mesh's facets."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -163,6 +164,36 @@ def test_cached_mesh_is_reused_and_parameters_change_the_file():
     _, b, t2 = generate("closed-box", {"lx": 0.2})
     _, c, _ = generate("closed-box", {"lx": 0.3})
     assert a == b and t2 == 0.0 and c != a
+
+
+def test_a_mesh_that_another_process_cached_first_is_the_one_taken(tmp_path):
+    """Two processes meshing one key at once (a sweep's first jobs): gmsh's HXT gives each a
+    different mesh, so the one that lands second must take the first's file, not replace it."""
+    from meshes.gmshfile import cached
+
+    calls = []
+
+    def build(gmsh, target, lx):
+        gmsh.model.occ.addBox(0, 0, 0, lx, 1, 1)
+        gmsh.model.occ.synchronize()
+        gmsh.model.mesh.generate(3)
+        if not calls:  # "another process" finishes first, with its own file
+            with open(target, "w") as f:
+                f.write("the first process's mesh")
+        calls.append(1)
+
+    target = str(tmp_path / "cache" / "box-key.msh")  # cache_dir()/kind-key.msh
+    os.makedirs(os.path.dirname(target))
+    mp = pytest.MonkeyPatch()
+    mp.setattr("meshes.gmshfile._key", lambda kind, b, p: "key")
+    mp.setenv("VANSDEM_MESH_CACHE", os.path.dirname(target))
+    try:
+        got, secs = cached("box", build, {"target": target, "lx": 1.0})
+    finally:
+        mp.undo()
+    assert got == target and secs > 0
+    assert open(target).read() == "the first process's mesh"
+    assert os.listdir(os.path.dirname(target)) == ["box-key.msh"]  # no temporary left
 
 
 @pytest.mark.mpi
