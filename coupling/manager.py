@@ -116,7 +116,7 @@ class CouplingConfig:
     step (fluid.dt) instead of ``spinup_dt``, so that the flow has adjusted to the step before
     the particles enter (with ``fluid.stabilisation.time_scale = "step"`` the stabilisation
     changes with the step, and the device flow then takes more than 20 ms to settle; with
-    ``"none"`` it does not move at the change, see README).
+    ``"none"`` or a fixed time scale it does not move at the change, see README).
     ``dispersion``: ``none`` or ``random-walk`` (the particles feel eddy fluctuations drawn from
     the k-ε model's k and ε, :mod:`coupling.dispersion`), seeded by ``dispersion_seed``.
     ``exchange`` (two- and four-way): what the particles see over a fluid step: ``held``, the

@@ -146,8 +146,10 @@ def analyse(run: Run, overlay: Run | None = None) -> dict:
     monitors = [k for k in h if k[0] == "U" and k[1:].isdigit()]
     out["monitor_speed_m_s"] = {k: float(h[k][-1]) for k in monitors}
     # is the flow stationary while the particles run? Each monitor's change over the particle
-    # window relative to its mean there
-    win = h["t"] > run.t_from
+    # window, from the flow they entered (the spin-up's last state: the first coupled steps
+    # overshoot for about 0.5 ms while the inserted streams fill the inlets' smoothing length),
+    # relative to its mean there
+    win = h["t"] >= run.t_from * (1 - 1e-9)
     if win.sum() >= 2:
         out["monitor_drift_rel"] = {k: float((h[k][win][-1] - h[k][win][0]) / np.mean(h[k][win]))
                                     for k in monitors}
