@@ -192,7 +192,8 @@ def test_a_mesh_that_another_process_cached_first_is_the_one_taken(tmp_path):
     finally:
         mp.undo()
     assert got == target and secs > 0
-    assert open(target).read() == "the first process's mesh"
+    with open(target) as f:
+        assert f.read() == "the first process's mesh"
     assert os.listdir(os.path.dirname(target)) == ["box-key.msh"]  # no temporary left
 
 
