@@ -216,8 +216,7 @@ class KEpsilon:
                  + a_ * reaction * trial * phi) * dxq
             L = (rho_c * a_ * self.inv_dt * old * phi + a_ * source * phi) * dxq
             nu = D / rho_c
-            inv_dt = inv_t
-            tau = ((2.0 * inv_dt) ** 2 + 4.0 * ufl.dot(u, u) / h**2
+            tau = ((2.0 * inv_t) ** 2 + 4.0 * ufl.dot(u, u) / h**2
                    + 9.0 * (4.0 * nu / h**2) ** 2) ** -0.5
             w = tau * ufl.dot(u, ufl.grad(phi))
             # residual of the linear equation, per unit ρα (diffusion drops out in P1 cells)
