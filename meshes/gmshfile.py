@@ -52,9 +52,10 @@ def cached(kind: str, build, params: dict, path: str | None = None, verbose: boo
         try:
             gmsh.write(tmp)
             if path is None:
-                # gmsh's HXT is not repeatable (a device mesh: 88.2k-88.9k tets in four runs;
-                # two sweep jobs meshing the medium one at once got 22,068 and 22,123), so
-                # processes meshing one key at once must all take the file that lands first
+                # gmsh's HXT is not repeatable (the medium device mesh: 22,118-22,232 tets in
+                # four single-threaded runs; two sweep jobs meshing it at once got 22,068 and
+                # 22,123), so processes meshing one key at once must all take the file that
+                # lands first
                 try:
                     os.link(tmp, target)
                 except FileExistsError:
