@@ -1,8 +1,10 @@
 """Particle (or sample point) -> owned fluid cell.
 
 A point is first tested against the cell it was in (barycentric coordinates of the straight
-simplex through the cell's vertices, in numba); only the points that left it go through DOLFINx's
-bounding-box tree, whose candidates get the same barycentric test (DOLFINx 0.5's
+simplex through the cell's vertices, in numba), then against the owned cells that share a vertex
+with that one (where a particle or a sample point that moved a fraction of a cell lands); only
+the points found in none of them go through DOLFINx's bounding-box tree (20-50 us a point on
+DOLFINx 0.5, against about 1 us for the neighbours), whose candidates get the same barycentric test (DOLFINx 0.5's
 ``compute_colliding_cells`` misses points within ~1e-6 of a face).  Cells are taken as straight
 simplices: on a curved (second-order) mesh a point within the curvature of a boundary face may be
 reported outside.  Each rank searches its *owned* cells only (for particles, which every rank
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit, prange
+from scipy import sparse
 
 from fem_fluid import _dolfinx as dx
 
@@ -41,6 +44,42 @@ def _depth(x, i, c, X0, Jinv):
 def _inside(x, cells, X0, Jinv, tol, out):
     for i in prange(x.shape[0]):
         out[i] = cells[i] >= 0 and _depth(x, i, cells[i], X0, Jinv) >= -tol
+
+
+@njit(cache=True, parallel=True)
+def _clearance(x, cells, X0, Jinv, G, out):
+    """Distance from x[i] to the nearest face of straight cell cells[i] (< 0: outside)."""
+    for i in prange(x.shape[0]):
+        c = cells[i]
+        if c < 0:
+            out[i] = -np.inf
+            continue
+        s = 0.0
+        low = np.inf
+        for a in range(3):
+            lam = 0.0
+            for b in range(3):
+                lam += Jinv[c, a, b] * (x[i, b] - X0[c, b])
+            s += lam
+            low = min(low, lam / G[c, a + 1])
+        out[i] = min(low, (1.0 - s) / G[c, 0])
+
+
+@njit(cache=True, parallel=True)
+def _nearby(x, cells, indptr, indices, X0, Jinv, tol, out):
+    """Among the cells next to cells[i] (CSR, face neighbours first), the first x[i] lies in,
+    else the one it is deepest in if that is >= -tol."""
+    for i in prange(x.shape[0]):
+        best, arg = -np.inf, -1
+        c = cells[i]
+        if c >= 0:
+            for k in range(indptr[c], indptr[c + 1]):
+                d = _depth(x, i, indices[k], X0, Jinv)
+                if d > best:
+                    best, arg = d, indices[k]
+                    if d >= 0.0:
+                        break
+        out[i] = arg if best >= -tol else -1
 
 
 @njit(cache=True)
@@ -75,7 +114,19 @@ class Locator:
                     else (np.full(3, np.inf), np.full(3, -np.inf)))
         E = X[dofs[:, 1:]] - self.X0[:, None, :]  # rows: edges from vertex 0
         self.Jinv = np.ascontiguousarray(np.linalg.inv(np.transpose(E, (0, 2, 1))))
-        self.searches = 0
+        # |∇λ_a| = 1 / (the cell's height over face a): λ_a / |∇λ_a| is the distance to face a
+        grad = np.concatenate([-self.Jinv.sum(axis=1, keepdims=True), self.Jinv], axis=1)
+        self.grad_norm = np.ascontiguousarray(np.linalg.norm(grad, axis=2))
+        # the owned cells that share a vertex with each owned cell (itself included)
+        inc = sparse.csr_matrix((np.ones(dofs.size, dtype=np.int32),
+                                 (np.repeat(np.arange(self.n_owned), 4), dofs.ravel())),
+                                shape=(self.n_owned, len(X)))
+        adj = (inc @ inc.T).tocsr()  # data: the vertices shared
+        row = np.repeat(np.arange(self.n_owned), np.diff(adj.indptr))
+        order = np.lexsort((-adj.data, row))  # per cell: itself, its face neighbours, ...
+        self._adj = (adj.indptr.astype(np.int64), adj.indices[order].astype(np.int64))
+        self.searches = 0  # points that went through the tree
+        self.neighbour_hits = 0  # points that left their cell for a neighbouring one
 
     def inside(self, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
         """Whether x[i] lies in (straight) owned cell cells[i] (False where cells[i] < 0)."""
@@ -83,6 +134,15 @@ class Locator:
         if len(x):
             _inside(np.ascontiguousarray(x, float), np.ascontiguousarray(cells, np.int64),
                     self.X0, self.Jinv, TOL, out)
+        return out
+
+    def clearance(self, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """Distance from x[i] to the nearest face of owned cell cells[i] (negative outside,
+        -inf where cells[i] < 0): a sphere of a smaller radius lies in that cell."""
+        out = np.empty(len(x))
+        if len(x):
+            _clearance(np.ascontiguousarray(x, float), np.ascontiguousarray(cells, np.int64),
+                       self.X0, self.Jinv, self.grad_norm, out)
         return out
 
     def barycentric(self, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
@@ -104,12 +164,21 @@ class Locator:
         return found
 
     def update(self, x: np.ndarray, cells: np.ndarray, shared: bool = False) -> np.ndarray:
-        """Cells of x: kept where the point is still inside, searched for elsewhere.  With
-        ``shared`` (collective: every rank holds the same rows x) a point its owner rank kept
-        is searched nowhere else, so only the points that left their cell go through the
-        trees; without it each rank searches every point it does not keep."""
+        """Cells of x: kept where the point is still inside, or found in a cell next to it;
+        searched for elsewhere.  With ``shared`` (collective: every rank holds the same rows
+        x) a point its owner rank kept is searched nowhere else, so only the points that left
+        their cell's neighbourhood go through the trees; without it each rank searches every
+        point it does not keep."""
         keep = self.inside(x, cells)
         out = np.where(keep, cells, -1)
+        moved = np.flatnonzero(~keep & (cells >= 0))
+        if len(moved):
+            near = np.empty(len(moved), dtype=np.int64)
+            _nearby(np.ascontiguousarray(x[moved], float), cells[moved].astype(np.int64),
+                    *self._adj, self.X0, self.Jinv, TOL, near)
+            out[moved] = near
+            keep = out >= 0
+            self.neighbour_hits += int(np.count_nonzero(near >= 0))
         comm = self.msh.comm
         if shared and comm.size > 1:
             kept = keep.astype(np.int8)

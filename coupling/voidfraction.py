@@ -106,14 +106,23 @@ class VoidFraction:
         m = len(self.offsets)
         n = len(x)
         comm = self.msh.comm
+        # a particle whose sphere lies in its centre's cell has all its points there (most of
+        # them: 100 um in cells of 1-3 mm): only the others go through the lattice
+        whole = (self.loc.clearance(x, cells) >= radius).astype(np.int8)
+        if comm.size > 1:  # flagged by the owner: the other ranks skip it too
+            comm.Allreduce(dx.MPI.IN_PLACE, whole, op=dx.MPI.MAX)
+        inner = np.flatnonzero((whole == 1) & (cells >= 0))
+        part = np.flatnonzero(whole == 0)
         lo, hi = self.loc.box
-        near = np.flatnonzero(np.all((x + radius[:, None] >= lo) & (x - radius[:, None] <= hi),
-                                     axis=1) | (cells >= 0))
+        xp, rp = x[part], radius[part]
+        sel = np.flatnonzero(np.all((xp + rp[:, None] >= lo) & (xp - rp[:, None] <= hi), axis=1)
+                             | (cells[part] >= 0))
+        near = part[sel]
         P = (x[near, None, :] + radius[near, None, None] * self.offsets[None]).reshape(-1, 3)
         pc = self.loc.update(P, np.repeat(cells[near], m))
         if comm.size > 1:  # a point on a face between ranks: the lowest rank keeps it
-            idx = np.repeat(near, m) * m + np.tile(np.arange(m), len(near))
-            have = np.full(n * m, comm.size, dtype=np.int64)
+            idx = np.repeat(sel, m) * m + np.tile(np.arange(m), len(near))
+            have = np.full(len(part) * m, comm.size, dtype=np.int32)
             have[idx[pc >= 0]] = comm.rank
             owner = np.empty_like(have)
             comm.Allreduce(have, owner, op=dx.MPI.MIN)
@@ -130,16 +139,14 @@ class VoidFraction:
         key = rows * (self.loc.n_owned + 1) + cl
         uk, inv = np.unique(key, return_inverse=True)
         w = np.bincount(inv).astype(np.float64)
-        self.rows = uk // (self.loc.n_owned + 1)
-        self.cells = uk % (self.loc.n_owned + 1)
-        self.weights = w / count[self.rows]
+        rows = uk // (self.loc.n_owned + 1)
         # a particle whose lattice misses the mesh entirely (e.g. far into a wall) keeps its
-        # volume in its centre cell
-        lost = np.flatnonzero((count == 0) & (cells >= 0))
-        if len(lost):
-            self.rows = np.concatenate([self.rows, lost])
-            self.cells = np.concatenate([self.cells, cells[lost]])
-            self.weights = np.concatenate([self.weights, np.ones(len(lost))])
+        # volume in its centre cell, as one wholly inside it does
+        lost = np.flatnonzero((count == 0) & (cells >= 0) & (whole == 0))
+        keep = np.concatenate([inner, lost])
+        self.rows = np.concatenate([rows, keep])
+        self.cells = np.concatenate([uk % (self.loc.n_owned + 1), cells[keep]])
+        self.weights = np.concatenate([w / count[rows], np.ones(len(keep))])
 
     # --- void fraction and source -------------------------------------------------------------------
     def update_alpha(self, radius) -> None:

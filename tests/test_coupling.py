@@ -153,8 +153,9 @@ def _start_above_a_rank_boundary(tm, comm):
 @pytest.mark.mpi
 def test_particles_that_stay_in_their_cell_are_searched_nowhere(comm):
     """Shared rows (the replicated DEM): after the first location, a point its owner rank still
-    finds in its cell goes through no rank's tree; points that moved are searched, found by
-    exactly one rank, and agree with a fresh search."""
+    finds in its cell, or in a cell sharing a vertex with it, goes through no rank's tree;
+    points that moved further are searched, found by exactly one rank, and agree with a fresh
+    search."""
     tm = _box(comm)
     loc = Locator(tm.mesh)
     rng = np.random.default_rng(3)
@@ -164,16 +165,64 @@ def test_particles_that_stay_in_their_cell_are_searched_nowhere(comm):
     assert first == len(x)  # nothing known yet: every rank searches everything
     cells = loc.claim(loc.update(x, cells, shared=True))
     assert loc.searches == first  # nobody moved: no search at all (before: the others' rows)
-    sel = np.flatnonzero(np.all(x < [0.0155, 0.0155, 0.0355], axis=1))[:100]
-    x[sel] += 3e-3  # these leave their cells (cells are about 3.3 mm), not the box
+
+    def left(x, cells):  # points that left their owner's cell
+        return comm.allreduce(np.count_nonzero((cells >= 0) & ~loc.inside(x, cells)))
+
+    # a short move (cells are about 3.3 mm): found next door, or searched on every rank
+    x[:100] += 1e-3 * rng.uniform(-1, 1, (100, 3))
+    x = np.clip(x, 1e-4, [0.0199, 0.0199, 0.0399])
+    n_left, hits0 = left(x, cells), comm.allreduce(loc.neighbour_hits)
     cells = loc.claim(loc.update(x, cells, shared=True))
-    moved = loc.searches - first
-    assert 0 < moved <= 100
+    hits, searched = comm.allreduce(loc.neighbour_hits) - hits0, loc.searches - first
+    assert n_left > 10 and hits + searched == n_left and hits > 0.8 * n_left
+    # a move further than any cell's neighbours reach (12 mm, three cells): searched
+    far = np.flatnonzero(x[:, 0] < 0.0065)[:20]
+    x[far, 0] += 0.012
+    n_left, hits0, first = left(x, cells), comm.allreduce(loc.neighbour_hits), loc.searches
+    cells = loc.claim(loc.update(x, cells, shared=True))
+    assert n_left == 20 and loc.searches - first == 20
+    assert comm.allreduce(loc.neighbour_hits) == hits0
     owners = np.zeros(len(x), dtype=np.int64)
     comm.Allreduce((cells >= 0).astype(np.int64), owners, op=dx.MPI.SUM)
     assert np.all(owners == 1)
     fresh = loc.claim(loc.search(x))
     assert np.array_equal(fresh, cells)
+
+
+@pytest.mark.mpi
+def test_sample_point_void_fraction_is_the_point_by_point_count(comm):
+    """The sample-point α_p, with its shortcut for spheres wholly inside their centre's cell,
+    equals a plain count: each lattice point tree-searched, a particle's volume split over the
+    cells by the share of its points found there.  Spheres of 0.4-2.4 mm in cells of about
+    3.3 mm, so that many straddle faces (and, on 2 ranks, the rank boundary) and some stick
+    out of the box; to round-off, on 1 and 2 ranks."""
+    tm = _box(comm)
+    loc = Locator(tm.mesh)
+    vf = VoidFraction(tm.mesh, loc, method="sample-points", points_per_axis=4)
+    rng = np.random.default_rng(7)
+    x = rng.uniform([0.0005] * 3, [0.0195, 0.0195, 0.0395], (400, 3))
+    r = rng.uniform(2e-4, 1.2e-3, len(x))
+    cells = loc.claim(loc.update(x, np.full(len(x), -1), shared=True))
+    vf.distribute(x, r, cells)
+    vf.update_alpha(r)
+    got = vf.alpha_p.x.array[vf._dof] * vf.volume
+
+    m = len(vf.offsets)
+    pc = loc.claim(loc.search((x[:, None, :] + r[:, None, None] * vf.offsets[None]).reshape(-1, 3)))
+    row = np.repeat(np.arange(len(x)), m)
+    count = np.zeros(len(x))
+    comm.Allreduce(np.bincount(row[pc >= 0], minlength=len(x)).astype(float), count,
+                   op=dx.MPI.SUM)
+    assert np.all(count > 0)
+    hit = pc >= 0
+    vp = 4 / 3 * np.pi * r**3
+    want = np.bincount(pc[hit], weights=(vp / count)[row[hit]], minlength=loc.n_owned)
+    whole = comm.allreduce(np.count_nonzero(loc.clearance(x, cells) >= r))
+    assert 20 < whole < len(x) - 20  # both the shortcut and the lattice are taken
+    assert np.allclose(got, want, rtol=1e-12, atol=1e-12 * vp.max())
+    total = comm.allreduce(got.sum())
+    assert total == pytest.approx(vp.sum(), rel=1e-12)
 
 
 def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pressure-gradient"),
