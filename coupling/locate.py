@@ -2,15 +2,15 @@
 
 A point is first tested against the cell it was in (barycentric coordinates of the straight
 simplex through the cell's vertices, in numba), then against the owned cells that share a vertex
-with that one (where a particle or a sample point that moved a fraction of a cell lands); only
-the points found in none of them go through DOLFINx's bounding-box tree (20-50 us a point on
-DOLFINx 0.5, against about 1 us for the neighbours), whose candidates get the same barycentric test (DOLFINx 0.5's
-``compute_colliding_cells`` misses points within ~1e-6 of a face).  Cells are taken as straight
-simplices: on a curved (second-order) mesh a point within the curvature of a boundary face may be
-reported outside.  Each rank searches its *owned* cells only (for particles, which every rank
-holds alike, only those that no rank found still in their cell), so a point has at most one
-owner (a point on a face between ranks: both find it; the lower rank keeps it, see
-:meth:`Locator.claim`).
+with that one, face neighbours first (where a particle or a sample point that moved a fraction of
+a cell lands: 0.3-0.4 us a point); only the points found in none of them go through DOLFINx's
+bounding-box tree (10-50 us a point on DOLFINx 0.5, fine device mesh), whose candidates get the
+same barycentric test (DOLFINx 0.5's ``compute_colliding_cells`` misses points within ~1e-6 of
+a face).  Cells are taken as straight simplices: on a curved (second-order) mesh a point within
+the curvature of a boundary face may be reported outside.  Each rank searches its *owned* cells
+only (for particles, which every rank holds alike, only those that no rank found still in their
+cell or next to it), so a point has at most one owner (a point on a face between ranks: both
+find it; the lower rank keeps it, see :meth:`Locator.claim`).
 """
 
 from __future__ import annotations
