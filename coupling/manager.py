@@ -689,7 +689,7 @@ class CouplingManager:
         t = self.times.as_dict()
         d = {"cell_by_gid": self._cell_by_gid.copy(),
              "counters": np.array([self.steps, self.outside, self.vf.bound_hits,
-                                   self.loc.searches]),
+                                   self.loc.searches, self.loc.neighbour_hits]),
              "times": np.array([t[k] for k in t])}
         if self.walk is not None:
             d.update(self.walk.state())
@@ -707,8 +707,9 @@ class CouplingManager:
             ps = self.dem.particles
             cells = self._cell_by_gid[ps.gid[: ps.n]]
             self._void_fraction(cells)
-        self.steps, self.outside, self.vf.bound_hits, self.loc.searches = \
-            (int(v) for v in d["counters"])
+        counters = [int(v) for v in d["counters"]] + [0]  # checkpoints before the neighbours
+        (self.steps, self.outside, self.vf.bound_hits, self.loc.searches,
+         self.loc.neighbour_hits) = counters[:5]
         self._gid_stepped = self.dem.particles.next_gid
         for k, v in zip(self.times.as_dict(), d["times"]):
             setattr(self.times, k, float(v))
@@ -737,6 +738,7 @@ class CouplingManager:
                 "relaxation_number": self.last_relaxation,
                 "relaxation_number_max": self.max_relaxation,
                 "relocated_by_tree_search": self.loc.searches,
+                "relocated_to_a_neighbour_cell": self.loc.neighbour_hits,
                 "dispersion": self.config.dispersion,
                 "coarse_graining": self.config.coarse_graining,
                 "dispersion_eddies": 0 if self.walk is None else self.walk.eddies,
