@@ -27,17 +27,20 @@ TOL = 1e-10  # barycentric tolerance (relative to the cell), for points on faces
 
 
 @njit(cache=True)
+def _bary(x, i, c, X0, Jinv):
+    """Barycentric coordinates (λ_0, λ_1, λ_2, λ_3) of point x[i] in straight cell c."""
+    d0, d1, d2 = x[i, 0] - X0[c, 0], x[i, 1] - X0[c, 1], x[i, 2] - X0[c, 2]
+    l1 = Jinv[c, 0, 0] * d0 + Jinv[c, 0, 1] * d1 + Jinv[c, 0, 2] * d2
+    l2 = Jinv[c, 1, 0] * d0 + Jinv[c, 1, 1] * d1 + Jinv[c, 1, 2] * d2
+    l3 = Jinv[c, 2, 0] * d0 + Jinv[c, 2, 1] * d1 + Jinv[c, 2, 2] * d2
+    return 1.0 - (l1 + l2 + l3), l1, l2, l3
+
+
+@njit(cache=True)
 def _depth(x, i, c, X0, Jinv):
     """Smallest barycentric coordinate of point x[i] in straight cell c (>= 0: inside)."""
-    s = 0.0
-    low = np.inf
-    for a in range(3):
-        lam = 0.0
-        for b in range(3):
-            lam += Jinv[c, a, b] * (x[i, b] - X0[c, b])
-        s += lam
-        low = min(low, lam)
-    return min(low, 1.0 - s)
+    l0, l1, l2, l3 = _bary(x, i, c, X0, Jinv)
+    return min(min(l1, l2), min(l3, l0))
 
 
 @njit(cache=True, parallel=True)
@@ -54,15 +57,8 @@ def _clearance(x, cells, X0, Jinv, G, out):
         if c < 0:
             out[i] = -np.inf
             continue
-        s = 0.0
-        low = np.inf
-        for a in range(3):
-            lam = 0.0
-            for b in range(3):
-                lam += Jinv[c, a, b] * (x[i, b] - X0[c, b])
-            s += lam
-            low = min(low, lam / G[c, a + 1])
-        out[i] = min(low, (1.0 - s) / G[c, 0])
+        l0, l1, l2, l3 = _bary(x, i, c, X0, Jinv)
+        out[i] = min(min(l0 / G[c, 0], l1 / G[c, 1]), min(l2 / G[c, 2], l3 / G[c, 3]))
 
 
 @njit(cache=True, parallel=True)
