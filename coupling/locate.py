@@ -113,13 +113,16 @@ class Locator:
         # |∇λ_a| = 1 / (the cell's height over face a): λ_a / |∇λ_a| is the distance to face a
         grad = np.concatenate([-self.Jinv.sum(axis=1, keepdims=True), self.Jinv], axis=1)
         self.grad_norm = np.ascontiguousarray(np.linalg.norm(grad, axis=2))
-        # the owned cells that share a vertex with each owned cell (itself included)
+        # the other owned cells that share a vertex with each owned cell (its own cell is
+        # tested by ``inside`` before them)
         inc = sparse.csr_matrix((np.ones(dofs.size, dtype=np.int32),
                                  (np.repeat(np.arange(self.n_owned), 4), dofs.ravel())),
                                 shape=(self.n_owned, len(X)))
         adj = (inc @ inc.T).tocsr()  # data: the vertices shared
+        adj.setdiag(0)  # an entry every cell has: no change of the sparsity pattern
+        adj.eliminate_zeros()
         row = np.repeat(np.arange(self.n_owned), np.diff(adj.indptr))
-        order = np.lexsort((-adj.data, row))  # per cell: itself, its face neighbours, ...
+        order = np.lexsort((-adj.data, row))  # per cell: its face neighbours first
         self._adj = (adj.indptr.astype(np.int64), adj.indices[order].astype(np.int64))
         self.searches = 0  # points that went through the tree
         self.neighbour_hits = 0  # points that left their cell for a neighbouring one
