@@ -3,7 +3,7 @@
 A point is first tested against the cell it was in (barycentric coordinates of the straight
 simplex through the cell's vertices, in numba), then against the owned cells that share a vertex
 with that one, face neighbours first (where a particle or a sample point that moved a fraction of
-a cell lands: 0.3-0.4 us a point); only the points found in none of them go through DOLFINx's
+a cell lands: about 0.1 us a point); only the points found in none of them go through DOLFINx's
 bounding-box tree (10-50 us a point on DOLFINx 0.5, fine device mesh), whose candidates get the
 same barycentric test (DOLFINx 0.5's ``compute_colliding_cells`` misses points within ~1e-6 of
 a face).  Cells are taken as straight simplices: on a curved (second-order) mesh a point within
