@@ -77,22 +77,25 @@ def sort_by_cell(cell, alive, ncell):
 
 
 @njit(cache=True, parallel=True)
-def half_list(x, radius, n, cell, cell_start, dims, skin):
-    """Pairs (i, j > i) closer than R_i + R_j + skin; particles must be sorted by cell."""
+def half_list(x, radius, n, cell, sidx, cell_start, dims, skin):
+    """Pairs (i < n, j > i) closer than R_i + R_j + skin; ``sidx`` lists the rows by cell
+    (``cell_start`` its cell ranges).  Rows from ``n`` on (ghosts, see :mod:`dem.halo`) are
+    partners only, never the first of a pair."""
     count = np.zeros(n + 1, dtype=np.int64)
     none = np.empty(0, dtype=np.int64)
     for i in prange(n):
-        count[i + 1] = _neighbours(x, radius, i, cell, cell_start, dims, skin, 0, none, False)
+        count[i + 1] = _neighbours(x, radius, i, cell, sidx, cell_start, dims, skin, 0, none,
+                                   False)
     for i in range(n):
         count[i + 1] += count[i]
     nbr = np.empty(count[n], dtype=np.int64)
     for i in prange(n):
-        _neighbours(x, radius, i, cell, cell_start, dims, skin, count[i], nbr, True)
+        _neighbours(x, radius, i, cell, sidx, cell_start, dims, skin, count[i], nbr, True)
     return count, nbr
 
 
 @njit(cache=True)
-def _neighbours(x, radius, i, cell, cell_start, dims, skin, k0, nbr, fill):
+def _neighbours(x, radius, i, cell, sidx, cell_start, dims, skin, k0, nbr, fill):
     """Count (and with ``fill`` store from ``k0`` on) the list neighbours j > i of particle i."""
     c = cell[i]
     cx = c % dims[0]
@@ -112,7 +115,10 @@ def _neighbours(x, radius, i, cell, cell_start, dims, skin, k0, nbr, fill):
                 if xx < 0 or xx >= dims[0]:
                     continue
                 cc = (z * dims[1] + y) * dims[0] + xx
-                for j in range(max(cell_start[cc], i + 1), cell_start[cc + 1]):
+                for p in range(cell_start[cc], cell_start[cc + 1]):
+                    j = sidx[p]
+                    if j <= i:
+                        continue
                     r = radius[i] + radius[j] + skin
                     d0 = x[i, 0] - x[j, 0]
                     d1 = x[i, 1] - x[j, 1]

@@ -5,6 +5,8 @@ Each pair is evaluated once (Newton's third law).  The particles (sorted by cell
 straight into F and T; the reaction on a partner j beyond its range (j > i always, and close in
 index because the order is spatial) goes into the range's small spill buffer, which is added
 after all ranges are done.  Same thread count, same result, run after run: no atomics, no race.
+Partners from row ``n`` on are ghosts (copies of another rank's particles, :mod:`dem.halo`):
+they take no reaction here, since their owner evaluates the same pair from its side.
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ def chunk_bounds(n: int, nchunk: int) -> np.ndarray:
 
 @njit(cache=True)
 def spill_sizes(start, nbr, bounds):
-    """Rows beyond each range that its pairs reach (j - end of range + 1, at least 0)."""
+    """Rows beyond each range that its pairs reach (j - end of range + 1, at least 0; ghost
+    rows, from bounds[-1] on, take no reaction)."""
     nchunk = len(bounds) - 1
     out = np.zeros(nchunk, dtype=np.int64)
     for c in range(nchunk):
@@ -32,7 +35,7 @@ def spill_sizes(start, nbr, bounds):
         m = hi
         for i in range(bounds[c], hi):
             for k in range(start[i], start[i + 1]):
-                if nbr[k] >= m:
+                if m <= nbr[k] < bounds[nchunk]:
                     m = nbr[k] + 1
         out[c] = m - hi
     return out
@@ -124,6 +127,8 @@ def pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, his
                 T[i, 0] += mx - Ri * cx
                 T[i, 1] += my - Ri * cy
                 T[i, 2] += mz - Ri * cz
+                if j >= n:  # a ghost: its owner rank adds the reaction (see dem.halo)
+                    continue
                 if j < i1:
                     F[j, 0] -= fx
                     F[j, 1] -= fy

@@ -24,7 +24,7 @@ from .particles import ParticleSet
 from .walls import (MAX_WALL_CONTACTS, N_INFO, N_RECORD, RECORD_COLUMNS, Walls, collect_records,
                     near_walls, triangle_candidates, wall_forces)
 
-REBUILD, GROW_RECORDS, DONE = 1, 2, 0
+REBUILD, GROW_RECORDS, DONE, EXCHANGE = 1, 2, 0, 3
 
 
 @dataclass
@@ -72,9 +72,10 @@ def _remove_at_outlets(x, alive, n, outlets):
 def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, material, gid, alive, n,
              x_ref, half_skin2, start, nbr, hist, pairs, rolling, bounds, spill, Fs, Ts, geom,
              near, tstart, tlist, outlets, gravity, F, T, wfeat, whist, winfo, ended, records,
-             n_rec, has_ext, ext_F, ext_T, beta, u_fluid, added, v_sum):
+             n_rec, halo, has_ext, ext_F, ext_T, beta, u_fluid, added, v_sum):
     """Steps until done, or a rebuild is due (status 1: the step's kick and drift are done), or
-    the record buffer may overflow (status 2, after a completed step)."""
+    the record buffer may overflow (status 2, after a completed step); with ``halo`` it also
+    stops after every kick and drift (status 3) for the ghosts to be refreshed."""
     steps = 0
     n_over = 0
     while steps < n_steps:
@@ -84,6 +85,8 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
             gone = _remove_at_outlets(x, alive, n, outlets)
             if gone > 0 or moved > 0:
                 return steps, t, n_rec, n_over, REBUILD
+            if halo:
+                return steps, t, n_rec, n_over, EXCHANGE
         resume = False
         t += dt
         pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, hist, pairs,
@@ -122,12 +125,16 @@ class DEMSolver:
         threads: worker threads (default numba's, i.e. the number of cores).
         pair_contacts: False leaves particle-particle contacts out (one- and two-way coupling):
             no neighbour pairs are listed or evaluated; walls still act.
+        halo: under MPI, the ghost layer (:class:`dem.halo.Halo`) of a DEM split over ranks:
+            this rank owns and advances its particles, :meth:`migrate` hands them over.  Every
+            call that may rebuild the neighbour list (``advance``, ``migrate``) is then
+            collective.
     """
 
     def __init__(self, particles: ParticleSet, materials: MaterialTable, walls: Walls | None = None,
                  gravity=(0.0, 0.0, 0.0), rolling: str = "none", skin: float | None = None,
                  rayleigh_fraction: float = 0.2, outlets=(), threads: int | None = None,
-                 pair_contacts: bool = True):
+                 pair_contacts: bool = True, halo=None):
         if rolling not in ROLLING:
             raise DEMError(f"rolling = {rolling!r}: one of {sorted(ROLLING)}")
         if not 0 < rayleigh_fraction <= 1:
@@ -144,6 +151,9 @@ class DEMSolver:
         self.skin = skin
         self.threads = threads or numba.get_num_threads()
         self.pair_contacts = bool(pair_contacts)
+        self.halo = halo
+        self._carried = None  # pair histories handed over by migrate(), for the next rebuild
+        self._migrated_n = -1  # rows right after the last migrate()
         self.outlets = np.zeros((len(outlets), 8))
         for k, o in enumerate(outlets):
             if len(o) not in (2, 3):
@@ -179,7 +189,9 @@ class DEMSolver:
         self._forces_current = False
 
     # --- storage that follows the particles ---------------------------------------------------------
-    def _allocate(self, cap: int) -> None:
+    def _allocate(self, cap: int, rows: int | None = None) -> None:
+        """Per-particle arrays for ``cap`` rows, keeping the first ``rows`` (default: those the
+        neighbour list covers)."""
         old = None if self._cap == 0 else (self.F, self.T, self.wfeat, self.whist, self.winfo)
         self.F = np.zeros((cap, 3))
         self.T = np.zeros((cap, 3))
@@ -189,7 +201,7 @@ class DEMSolver:
         self.ended = np.full((cap, MAX_WALL_CONTACTS, N_RECORD), -1.0)
         self.x_ref = np.zeros((cap, 3))
         if old is not None:
-            n = self._n_list
+            n = max(self._n_list if rows is None else rows, 0)
             for new, o in zip((self.F, self.T, self.wfeat, self.whist, self.winfo), old):
                 new[:n] = o[:n]
         self._cap = cap
@@ -231,21 +243,30 @@ class DEMSolver:
         holds old row order[k])."""
         ps = self.particles
         n_old = self._n_list
-        if n_old:
-            keys, flip, vals = grid.active_history(self.start, self.nbr, ps.gid, self.hist, n_old)
+        if self._carried is not None:
+            keys, flip, vals = self._carried
+            self._carried = None
+        elif n_old:
+            keys, flip, vals = grid.active_history(self.start, self.nbr, self._list_gid(),
+                                                   self.hist, n_old)
         else:
             keys = np.zeros(0, dtype=np.int64)
             flip = np.zeros(0, dtype=np.bool_)
             vals = np.zeros((0, self._hist_width))
         n = ps.n
         if ps.capacity > self._cap:
-            self._allocate(ps.capacity)
+            self._allocate(ps.capacity, n)
         alive = ps.alive[:n]
         self.removed += int(n - np.count_nonzero(alive))
         rmax = float(ps.radius[:n][alive].max()) if np.any(alive) else 0.0
+        halo = self.halo
+        if halo is not None:  # the same list radius on every rank
+            rmax = halo.max(rmax)
         skin = self.skin
         if skin is None:  # fast dilute flows: a rebuild every ~10 steps, not every step
-            vmax = float(np.sqrt((ps.v[:n][alive] ** 2).sum(axis=1).max())) if rmax > 0 else 0.0
+            vmax = float(np.sqrt((ps.v[:n][alive] ** 2).sum(axis=1).max())) if np.any(alive) else 0.0
+            if halo is not None:
+                vmax = halo.max(vmax)
             skin = min(max(0.2 * rmax, 20.0 * vmax * self._dt), 2.0 * rmax)
         self._skin = skin
         if np.any(alive):
@@ -256,12 +277,25 @@ class DEMSolver:
         cell = grid.cell_of(ps.x, n, lo, inv, dims)
         order, cstart = grid.sort_by_cell(cell, alive, int(np.prod(dims)))
         ps.permute(order)
-        for a in (self.wfeat, self.whist, self.winfo, self.F, self.T):
-            a[: len(order)] = a[order]
         m = ps.n
+        for a in (self.wfeat, self.whist, self.winfo, self.F, self.T):
+            a[:m] = a[order]
+            a[m:] = -1 if a is self.wfeat else 0.0  # rows a later insertion takes start clean
+        if halo is not None:  # ghost rows [m, m + g): a grid over them and the owned ones
+            g = halo.build(ps, m, rmax + skin) if self.pair_contacts else 0
+            if ps.capacity > self._cap:
+                self._allocate(ps.capacity, m)
+            if g:
+                lo, inv, dims = grid.grid_geometry(ps.x, ps.radius, m + g, skin)
+                cell_all = grid.cell_of(ps.x, m + g, lo, inv, dims)
+                sidx, cstart = grid.sort_by_cell(cell_all, ps.alive[:m + g], int(np.prod(dims)))
+        else:
+            g = 0
+        if not g:
+            cell_all, sidx = cell[order], np.arange(m, dtype=np.int64)
         if self.pair_contacts:
-            self.start, self.nbr = grid.half_list(ps.x, ps.radius, m, cell[order], cstart, dims,
-                                                  skin)
+            self.start, self.nbr = grid.half_list(ps.x, ps.radius, m, cell_all, sidx, cstart,
+                                                  dims, skin)
         else:
             self.start, self.nbr = np.zeros(m + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
         self.hist = np.zeros((len(self.nbr), self._hist_width))
@@ -325,10 +359,15 @@ class DEMSolver:
                 self.spill, self.Fs, self.Ts, self.geom, self.near, self.tstart, self.tlist,
                 self.outlets, self.gravity, self.F, self.T, self.wfeat, self.whist, self.winfo,
                 self.ended, self.records,
-                self.n_records, has_ext, *ext)
+                self.n_records, self.halo is not None, has_ext, *ext)
             done += steps
             self.contact_overflows += over
             resume = False
+            if self.halo is not None and status in (REBUILD, EXCHANGE):  # every rank here
+                status = REBUILD if self.halo.any(status == REBUILD) else EXCHANGE
+                if status == EXCHANGE:
+                    self.halo.refresh(ps, ps.n)
+                    resume = True
             if status == REBUILD:
                 order = self._rebuild()
                 if has_ext:  # the fluid forces follow their particles to the new rows
@@ -344,11 +383,20 @@ class DEMSolver:
     def _ensure_list(self) -> np.ndarray | None:
         """Rebuild the neighbour list if particles were added since it was built; returns the
         row permutation of the rebuild (None if there was none)."""
-        if (self.bounds is None or self._n_list != self.particles.n
-                or self.hist.shape[0] != len(self.nbr)):
+        need = (self.bounds is None or self._n_list != self.particles.n
+                or self.hist.shape[0] != len(self.nbr) or self._carried is not None)
+        if self.halo is not None:
+            need = self.halo.any(need)
+        if need:
             self._check_materials()
+            # a hand-over alone keeps the forces (the migrants carry theirs); new particles
+            # need a force pass, as does a first list
+            keep = (self._forces_current and self._carried is not None
+                    and self.particles.n == self._migrated_n)
+            if self.halo is not None:
+                keep = not self.halo.any(not keep)
             order = self._rebuild()
-            self._forces_current = False
+            self._forces_current = keep
             return order
         return None
 
@@ -356,6 +404,8 @@ class DEMSolver:
         """Forces at the current state without moving anything (one zero-length force pass)."""
         ps = self.particles
         n = ps.n
+        if self.halo is not None:
+            self.halo.refresh(ps, n)
         pair_forces(ps.x, ps.v, ps.omega, ps.radius, ps.mass, ps.inertia, ps.material, n,
                     self.start, self.nbr, self.hist, self.materials.pairs, self.rolling, 0.0,
                     self.bounds, self.spill, self.Fs, self.Ts, self.F, self.T)
@@ -367,6 +417,104 @@ class DEMSolver:
             self.n_records = collect_records(self.ended, self.near, self.records,
                                              self.n_records)
         self._forces_current = True
+
+    def _list_gid(self) -> np.ndarray:
+        """Global ids of the rows the current neighbour list refers to (owned, then ghosts as
+        of its build: an insertion since may have overwritten the ghost rows)."""
+        n = self._n_list
+        if self.halo is None or self.halo.n_ghost == 0:
+            return self.particles.gid
+        return np.concatenate([self.particles.gid[:n], self.halo.gid])
+
+    _CARRIED = ("F", "T", "wfeat", "whist", "winfo")  # per-particle state a migrant takes along
+
+    def migrate(self, dest: np.ndarray) -> int:
+        """Hand owned rows over: ``dest[i]`` is the rank that owns row i from now on (this
+        rank: kept; -1: dropped, another rank keeps its copy).  A migrant takes its forces, its
+        wall contacts and its pair histories along; the neighbour list (and the ghosts) is
+        rebuilt at the next ``advance``.  Returns the number of rows that arrived (collective,
+        with a halo)."""
+        from .halo import GHOST_FIELDS, alltoallv, pack, unpack
+        halo = self.halo
+        if halo is None:
+            raise DEMError("migrate: the solver has no halo (a DEM on one rank owns everything)")
+        ps = self.particles
+        n = ps.n
+        me = halo.comm.rank
+        dest = np.asarray(dest, dtype=np.int64)
+        if dest.shape != (n,) or np.any((dest < -1) | (dest >= halo.comm.size)):
+            raise DEMError(f"migrate: dest must be {n} ranks in [-1, {halo.comm.size})")
+        # pair histories by gid pair, sent to every new owner of either particle
+        if self._carried is not None:
+            keys, flip, vals = self._carried
+        elif 0 < self._n_list <= n:  # rows added since the list have no history yet
+            keys, flip, vals = grid.active_history(self.start, self.nbr, self._list_gid(),
+                                                   self.hist, self._n_list)
+        else:
+            keys, flip = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.bool_)
+            vals = np.zeros((0, self._hist_width))
+        hw = self._hist_width
+        order = np.argsort(ps.gid[:n], kind="stable")
+        sg = ps.gid[:n][order]
+
+        def owner_of(g):  # dest of gid g if owned here, else -2 (a ghost: not ours)
+            p = np.minimum(np.searchsorted(sg, g), max(n - 1, 0))
+            hit = (sg[p] == g) if n else np.zeros(len(g), dtype=bool)
+            return np.where(hit, dest[order[p]] if n else -2, -2)
+
+        a, b = keys // grid.KEY_SHIFT, keys % grid.KEY_SHIFT
+        da, db = owner_of(a), owner_of(b)
+        hrow = np.column_stack([keys.astype(np.float64), flip.astype(np.float64), vals])
+        parts_h = {}
+        for q in range(halo.comm.size):
+            if q == me:
+                continue
+            sel = (da == q) | (db == q)
+            if np.any(sel):
+                parts_h[q] = hrow[sel]
+        stay = (da == me) | (db == me)
+        got_h, _ = alltoallv(halo.comm, parts_h, 2 + hw)
+        # the particles themselves
+        widths = [int(np.prod(getattr(self, k).shape[1:])) for k in self._CARRIED]
+        parts = {}
+        for q in range(halo.comm.size):
+            rows = np.flatnonzero(dest == q)
+            if q != me and len(rows):
+                extra = [getattr(self, k)[rows].reshape(len(rows), w).astype(np.float64)
+                         for k, w in zip(self._CARRIED, widths)]
+                parts[q] = np.hstack([pack(ps, rows, GHOST_FIELDS)] + extra)
+        nf = sum(int(np.prod(getattr(ps, f).shape[1:])) for f in GHOST_FIELDS)
+        width = nf + sum(widths)
+        got, _ = alltoallv(halo.comm, parts, width)
+        keep = np.flatnonzero(dest == me)
+        k = len(got)
+        ps.permute(keep)
+        for name in self._CARRIED:
+            arr = getattr(self, name)
+            arr[:len(keep)] = arr[keep]
+        ps._grow(len(keep) + k)
+        m0 = len(keep)
+        if ps.capacity > self._cap:
+            self._allocate(ps.capacity, m0)
+        unpack(ps, m0, got[:, :nf], GHOST_FIELDS)
+        ps.alive[m0:m0 + k] = True
+        ps.n = m0 + k
+        c = nf
+        for name, w in zip(self._CARRIED, widths):
+            arr = getattr(self, name)
+            arr[m0:m0 + k] = got[:, c:c + w].reshape((k,) + arr.shape[1:]).astype(arr.dtype)
+            arr[m0 + k:] = -1 if arr is self.wfeat else 0.0
+            c += w
+        # histories: ours that still concern an owned particle, then the arrivals' (one copy
+        # of each pair: where both sides kept one, they agree to round-off)
+        allk = np.concatenate([keys[stay], got_h[:, 0].astype(np.int64)])
+        allf = np.concatenate([flip[stay], got_h[:, 1] != 0.0])
+        allv = np.concatenate([vals[stay], got_h[:, 2:]])
+        uk, first = np.unique(allk, return_index=True)
+        self._carried = (uk, allf[first], allv[first])
+        self._n_list = -1  # the list no longer matches the rows
+        self._migrated_n = ps.n
+        return k
 
     # --- checkpoint -----------------------------------------------------------------------------------
     _STATE = ("start", "nbr", "hist", "tstart", "tlist", "near", "bounds", "spill", "x_ref", "F",
@@ -386,6 +534,13 @@ class DEMSolver:
                                  self.contact_overflows, self._n_list, self._skin,
                                  float(self._forces_current)])
         d["config"] = self._fingerprint()
+        if self.halo is not None:  # this rank's part: its ghosts and whom it sends to
+            from .halo import GHOST_FIELDS, pack
+            g = self.halo.n_ghost
+            d["ghosts"] = pack(self.particles, np.arange(n, n + g), GHOST_FIELDS)
+            d.update(self.halo.state())
+            if self._carried is not None:
+                d["carried_keys"], d["carried_flip"], d["carried_vals"] = self._carried
         return d
 
     def _fingerprint(self) -> np.ndarray:
@@ -420,6 +575,20 @@ class DEMSolver:
         self.step_count, self.removed, self.rebuilds = int(steps), int(removed), int(rebuilds)
         self.contact_overflows, self._n_list = int(over), int(n_list)
         self._forces_current = bool(fc)
+        if (self.halo is not None) != ("ghosts" in d):
+            raise DEMError("checkpoint: written by a DEM " + ("split over ranks" if "ghosts" in d
+                           else "on one rank") + ", restored into one that is not")
+        if self.halo is not None:
+            from .halo import GHOST_FIELDS, unpack
+            self.halo.restore(d)
+            g = len(d["ghosts"])
+            self.particles._grow(n + g)
+            if self.particles.capacity > self._cap:
+                self._allocate(self.particles.capacity, n)
+            unpack(self.particles, n, d["ghosts"], GHOST_FIELDS)
+            self.particles.alive[n:n + g] = True
+            self._carried = ((d["carried_keys"], d["carried_flip"], d["carried_vals"])
+                             if "carried_keys" in d else None)
 
     # --- diagnostics --------------------------------------------------------------------------------
     def kinetic_energy(self) -> float:
