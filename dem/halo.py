@@ -21,9 +21,8 @@ import numpy as np
 
 from .errors import DEMError
 
-# what a ghost carries at a rebuild (columns of the packed rows), and at every step
+# what a ghost carries at a rebuild (columns of the packed rows); at every step: x, v, omega
 GHOST_FIELDS = ("x", "v", "omega", "radius", "mass", "inertia", "material", "gid")
-STEP_FIELDS = ("x", "v", "omega")
 
 
 def _width(ps, f) -> int:
@@ -95,11 +94,15 @@ class Halo:
         self.n_ghost = 0
         self.gid = np.zeros(0, dtype=np.int64)  # the ghosts' ids as of the last build
         self.exchanges = 0
+        self._flag = np.zeros(1, dtype=np.int32)
 
     def any(self, flag: bool) -> bool:
-        """True on every rank if ``flag`` is true on some rank (collective)."""
+        """True on every rank if ``flag`` is true on some rank (collective; once a step, so
+        through a buffer, not a pickled object)."""
         from mpi4py import MPI
-        return bool(self.comm.allreduce(int(bool(flag)), op=MPI.MAX))
+        self._flag[0] = bool(flag)
+        self.comm.Allreduce(MPI.IN_PLACE, self._flag, op=MPI.MAX)
+        return bool(self._flag[0])
 
     def max(self, value: float) -> float:
         from mpi4py import MPI
@@ -143,9 +146,16 @@ class Halo:
 
     def refresh(self, ps, n: int) -> None:
         """The ghosts' positions, velocities and spins from their owners (collective)."""
-        parts = {q: pack(ps, rows, STEP_FIELDS) for q, rows in self.send.items()}
+        parts = {}
+        for q, rows in self.send.items():
+            buf = np.empty((len(rows), 9))
+            np.take(ps.x, rows, axis=0, out=buf[:, 0:3])
+            np.take(ps.v, rows, axis=0, out=buf[:, 3:6])
+            np.take(ps.omega, rows, axis=0, out=buf[:, 6:9])
+            parts[q] = buf
         data, _ = alltoallv_known(self.comm, parts, 9, self.recv_counts)
-        unpack(ps, n, data, STEP_FIELDS)
+        g = len(data)
+        ps.x[n:n + g], ps.v[n:n + g], ps.omega[n:n + g] = data[:, 0:3], data[:, 3:6], data[:, 6:9]
         self.exchanges += 1
 
     def state(self) -> dict:
