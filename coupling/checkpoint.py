@@ -1,4 +1,5 @@
-"""Checkpoints of a coupled run: fluid (one file per rank), DEM, insertion and manager state.
+"""Checkpoints of a coupled run: fluid and DEM (one file per rank each: the DEM is split over
+the ranks like the mesh), insertion and manager state.
 
 Every file is written under a new, step-numbered name (temporary file + rename); only when all
 ranks are done does rank 0 replace ``checkpoint.json``, the manifest naming the complete set,
@@ -36,8 +37,7 @@ def save(directory: str, cm, inserters, step: int, extra: dict | None = None) ->
     mgr = cm.state()
     _savez_atomic(os.path.join(directory, f"fluid_s{step:08d}_r{comm.rank:04d}.npz"),
                   {**fluid, **{f"mgr_{k}": v for k, v in mgr.items()}})
-    if comm.rank == 0:
-        save_checkpoint(os.path.join(directory, f"dem_s{step:08d}.npz"), cm.dem)
+    save_checkpoint(os.path.join(directory, _dem_file(step, comm)), cm.dem)
     comm.barrier()
     if comm.rank == 0:
         old = _read(directory)
@@ -48,6 +48,11 @@ def save(directory: str, cm, inserters, step: int, extra: dict | None = None) ->
             for f in glob.glob(os.path.join(directory, f"*_s{old['step']:08d}*.npz")):
                 os.unlink(f)
     comm.barrier()
+
+
+def _dem_file(step: int, comm) -> str:
+    """One DEM file on one rank (as before), one per rank under MPI."""
+    return f"dem_s{step:08d}.npz" if comm.size == 1 else f"dem_s{step:08d}_r{comm.rank:04d}.npz"
 
 
 def _read(directory: str) -> dict | None:
@@ -73,7 +78,7 @@ def load(directory: str, cm, inserters) -> dict:
         raise CouplingError(f"restart = {directory!r}: {len(man['inserters'])} inserters saved, "
                             f"the scene has {len(inserters)}")
     step = man["step"]
-    load_checkpoint(os.path.join(directory, f"dem_s{step:08d}.npz"), cm.dem)
+    load_checkpoint(os.path.join(directory, _dem_file(step, comm)), cm.dem)
     with np.load(os.path.join(directory, f"fluid_s{step:08d}_r{comm.rank:04d}.npz")) as d:
         arrays = {k: d[k] for k in d.files}
     cm.fluid.restore({k: v for k, v in arrays.items() if not k.startswith("mgr_")})

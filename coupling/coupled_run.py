@@ -189,16 +189,18 @@ AMPLIFYING_STEPS, AMPLIFICATION_WARN = 100, 1.8
 
 
 def _particle_columns(dem, cm) -> dict:
-    """The particle columns of a history.csv row (in the spin-up: the held particles)."""
+    """The particle columns of a history.csv row (in the spin-up: the held particles), over
+    every rank's (collective)."""
     ps = dem.particles
     v = ps.v[: ps.n][ps.alive[: ps.n]]
-    some = len(v) > 0
-    return {"particles": len(v),
-            "vx_mean": float(v[:, 0].mean()) if some else 0.0,
-            "vy_mean": float(v[:, 1].mean()) if some else 0.0,
-            "vz_mean": float(v[:, 2].mean()) if some else 0.0,
-            "v_max": float(np.linalg.norm(v, axis=1).max()) if some else 0.0,
-            "removed": dem.removed, "impacts": dem.n_records,
+    comm = cm.comm
+    k = comm.allreduce(len(v), op=dx.MPI.SUM)
+    mean = comm.allreduce(v.sum(axis=0), op=dx.MPI.SUM) / k if k else np.zeros(3)
+    vmax = comm.allreduce(float(np.linalg.norm(v, axis=1).max(initial=0.0)), op=dx.MPI.MAX)
+    return {"particles": k,
+            "vx_mean": float(mean[0]), "vy_mean": float(mean[1]), "vz_mean": float(mean[2]),
+            "v_max": vmax,
+            "removed": cm.total(dem.removed), "impacts": cm.total(dem.n_records),
             "momentum_balance": cm.momentum_balance(),
             "exchange_amplification": cm.last_exchange_amplification}
 
@@ -258,8 +260,9 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     def write(t):
         nonlocal frame
         fields.write(t)
+        every = cm.gathered_particles()
         if comm.rank == 0:
-            write_vtk(os.path.join(pdir, f"particles_{frame:05d}.vtk"), dem.particles)
+            write_vtk(os.path.join(pdir, f"particles_{frame:05d}.vtk"), every)
         frame += 1
 
     hist_path = os.path.join(out, "history.csv")
@@ -294,8 +297,9 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     last = loop0 = time.perf_counter()
     above = 0  # consecutive steps with the exchange amplifying (a dense start may expand)
     for n in range(first, n_steps + 1):
-        for ins in inserters:
-            ins.insert(dem.particles, dt_f)
+        for ins in inserters:  # split over ranks: each inserts the same, then keeps its own
+            near = cm.particles_near(*ins.reach(dt_f)) if comm.size > 1 else None
+            ins.insert(dem.particles, dt_f, existing=near)
         its = cm.step(dt_f)
         above = above + 1 if cm.last_exchange_amplification > AMPLIFICATION_WARN else 0
         if above == AMPLIFYING_STEPS:
@@ -327,8 +331,9 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     fields.close()
     recorder.write(hist_path, comm)
     impacts = os.path.join(out, "impacts.npz")
-    if comm.rank == 0:  # the DEM is replicated: rank 0 holds every record
-        save_records(impacts, dem.impact_records(), dem.walls.tags)
+    records = cm.gathered_records()
+    if comm.rank == 0:
+        save_records(impacts, records, dem.walls.tags)
     N, dt_p = cm.sub_steps(dt_f)  # with the particles present at the end
     summary.update(cm.summary())
     rows = recorder.rows

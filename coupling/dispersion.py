@@ -43,6 +43,12 @@ class RandomWalk:
             t[: len(self.t_end)] = self.t_end
             self.u_prime, self.t_end = u, t
 
+    def tables(self, n_gid: int) -> list:
+        """The per-gid arrays, at least ``n_gid`` long (what a particle that changes rank takes
+        along)."""
+        self._grow(n_gid)
+        return [self.u_prime, self.t_end]
+
     def fluctuation(self, t: float, gid: np.ndarray, k: np.ndarray, eps: np.ndarray,
                     u_rel: np.ndarray, tau_p: np.ndarray, dt: float = 0.0) -> np.ndarray:
         """u' (n, 3) of the particles ``gid`` at time ``t``, held for the coupling step ``dt``;

@@ -6,11 +6,11 @@
 Modes: ``one-way`` (the fluid moves the particles, not back; no particle-particle contacts),
 ``two-way`` (+ void fraction and momentum source), ``four-way`` (+ particle-particle contacts).
 
-MPI, first version: the DEM is *replicated* (every rank advances all particles, bitwise the same),
-while everything on the fluid side is distributed: each rank locates particles in its own cells,
-evaluates the fields there and builds α_f and S for its cells; the per-particle fields are then
-summed over ranks (an all-reduce of n x 10 numbers per fluid step).  This scales with the number
-of particles, not with the partition; the partitioned DEM of DESIGN.md ("Scale") replaces it.
+MPI: the DEM follows the fluid's partition (DESIGN.md, "Scale"): each rank owns the particles
+whose centres lie in its cells (:mod:`coupling.ownership`), advances them with ghost copies of
+its neighbours' (:mod:`dem.halo`), evaluates the fields at them, and builds α_f and S for its
+cells from its particles and, where a particle's sample points reach into its cells, from the
+ghosts.  Sums over particles (the force balance, the counts) are all-reduced.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from .forces.basset import BassetHistory
 from .forces.basset import coefficient as basset_coefficient
 from .forces.kernel import evaluate
 from .locate import Locator
+from .ownership import Ownership
 from .voidfraction import DEPOSITS, METHODS, VoidFraction
 
 MODES = ("one-way", "two-way", "four-way")
@@ -246,6 +247,7 @@ class CouplingManager:
             raise CouplingError(f"fluid.gravity = {list(grav)}: differs from the particles' "
                                 f"gravity {dem.gravity.tolist()}")
         self.loc = Locator(msh)
+        self.own = Ownership(self.comm, self.loc, dem) if self.comm.size > 1 else None
         self.two_way = config.mode != "one-way"
         if self.two_way and params.steady:
             raise CouplingError(f"fluid.steady = true: {config.mode} coupling needs a transient "
@@ -281,7 +283,9 @@ class CouplingManager:
                 raise CouplingError("coupling.dispersion = 'random-walk': the eddies come from k "
                                     "and ε; set fluid.turbulence = 'k-epsilon' or "
                                     "'realizable-k-epsilon' (or dispersion = 'none')")
-            self.walk = RandomWalk(config.dispersion_seed)
+            # a stream of its own on each rank (the same seed would correlate their eddies)
+            self.walk = RandomWalk(config.dispersion_seed if self.comm.size == 1
+                                   else [config.dispersion_seed, self.comm.rank])
         self.fields = FluidFields(self.fluid, bool(self.flags[F_.GRADP]),
                                   bool(self.flags[F_.SAFFMAN] or self.flags[F_.MAGNUS]
                                        or self.flags[F_.TORQUE]),
@@ -305,36 +309,79 @@ class CouplingManager:
         self._located = False
 
     # --- particles -> cells -----------------------------------------------------------------------
-    def _locate(self) -> np.ndarray:
-        """Owned cell of every particle row (-1: another rank's, or outside the mesh)."""
+    def _locate(self, payload=None):
+        """(owned cell of every particle row, -1 outside the mesh; ``payload`` rows in the row
+        order after it): under MPI particles that left this rank's cells are handed over first
+        (collective), their ``payload`` rows with them."""
         ps = self.dem.particles
+        self._cell_by_gid = grown(self._cell_by_gid, ps.next_gid, -1)
+        if self.own is not None:
+            cells, payload = self.own.locate(self._cell_by_gid, self._gid_tables(), payload)
+            self._n_located = self.dem.particles.n
+            return cells, payload
         n = ps.n
         gid = ps.gid[:n]
-        self._cell_by_gid = grown(self._cell_by_gid, ps.next_gid, -1)
-        cells = self.loc.update(ps.x[:n], self._cell_by_gid[gid], shared=True)
+        cells = self.loc.update(ps.x[:n], self._cell_by_gid[gid])
         cells[~ps.alive[:n]] = -1
-        cells = self.loc.claim(cells)
         self._cell_by_gid[gid] = cells
         self._n_located = n
-        return cells
+        return cells, payload
+
+    def _gid_tables(self) -> list:
+        """The per-gid arrays a particle takes to its new rank."""
+        n = self.dem.particles.next_gid
+        out = []
+        if self.implicit:
+            self._c_by_gid = grown(self._c_by_gid, n, 0.0)
+            out.append(self._c_by_gid)
+        if self.walk is not None:
+            out += self.walk.tables(n)
+        if self.basset is not None:
+            out += self.basset.tables(n)
+        return out
+
+    def _rows(self):
+        """(x, radius) of the rows α_f and S are built from: the particles, and under MPI their
+        ghosts."""
+        ps = self.dem.particles
+        g = self.own.halo.n_ghost if self.own is not None else 0
+        return ps.x[: ps.n + g], ps.radius[: ps.n + g]
+
+    def _with_ghosts(self, a: np.ndarray) -> np.ndarray:
+        """Per-particle ``a`` and, under MPI, the ghosts' values from their owners after it."""
+        if self.own is None:
+            return a
+        return np.concatenate([a, self.own.halo.forward(a)])
+
+    def _owned_sum(self, b: np.ndarray) -> np.ndarray:
+        """Per-row ``b`` (particles, then ghosts) -> per particle, adding what the other ranks'
+        ghost rows of it hold."""
+        if self.own is None:
+            return b
+        n = self.dem.particles.n
+        return b[:n] + self.own.halo.reverse(b[n:], n)
 
     def _void_fraction(self, cells) -> None:
         """α_f (and the weights the source uses) from the particles at their ``cells``."""
-        ps = self.dem.particles
-        self.vf.distribute(ps.x[: ps.n], ps.radius[: ps.n], cells)
-        self.vf.update_alpha(ps.radius[: ps.n])
+        x, r = self._rows()
+        g = len(x) - len(cells)
+        self.vf.distribute(x, r, np.concatenate([cells, np.full(g, -1, dtype=cells.dtype)]),
+                           self.own.halo if self.own is not None else None)
+        self.vf.update_alpha(r)
 
-    def _allsum(self, a: np.ndarray) -> np.ndarray:
+    def _allsum(self, a):
         if self.comm.size == 1:
             return a
+        a = np.asarray(a, dtype=float)
         out = np.empty_like(a)
         self.comm.Allreduce(a, out, op=dx.MPI.SUM)
         return out
 
     def _sample(self, cells):
-        """u (as ``particle_velocity`` says), ∇p, ∇×u, Du/Dt, α_f at the particle centres, on
-        every rank; ``inside`` marks particles whose centre some rank found in the mesh; ``um``
-        the cell-mean u (None unless the implicit drag or the particles need it)."""
+        """u (as ``particle_velocity`` says), ∇p, ∇×u, Du/Dt, α_f at the particle centres;
+        ``inside`` marks particles whose centre lies in the mesh (in this rank's cells: the
+        ones it owns); ``um`` the cell-mean u (None unless the implicit drag or the particles
+        need it)."""
         ps = self.dem.particles
         n = ps.n
         mine = np.flatnonzero(cells >= 0)
@@ -369,10 +416,10 @@ class CouplingManager:
                 um = self.fields.cell_means(self.loc.n_owned, vf.volume, self._u_smooth)[vf.cells]
             else:
                 um = self.fields.cell_means(self.loc.n_owned, vf.volume)[vf.cells]
-            for k in range(3):
-                buf[:, um_col + k] = np.bincount(vf.rows, weights=vf.weights * um[:, k],
-                                                 minlength=n)
-        buf = self._allsum(buf)
+            rows = n + (self.own.halo.n_ghost if self.own is not None else 0)
+            seen = np.column_stack([np.bincount(vf.rows, weights=vf.weights * um[:, k],
+                                                minlength=rows) for k in range(3)])
+            buf[:, um_col:um_col + 3] = self._owned_sum(seen)  # the parts in other ranks' cells
         inside = buf[:, 10] > 0.5
         buf[~inside, 9] = 1.0  # no fluid there: its forces are zeroed after evaluation
         ke = buf[:, ke_col:acc_col] if self.walk is not None else None
@@ -390,7 +437,7 @@ class CouplingManager:
             self.fluid.solve_steady()
             self.times.fluid += time.perf_counter() - t0
             t0 = time.perf_counter()
-        cells = self._locate()
+        cells, _ = self._locate()
         self.times.locate += time.perf_counter() - t0
         if self.two_way:
             t0 = time.perf_counter()
@@ -441,7 +488,8 @@ class CouplingManager:
         T = self.times
         t0 = time.perf_counter()
         if ps.next_gid > len(self._cell_by_gid) or ps.n != self._n_located:  # inserted ones
-            cells = self._locate()
+            cells, _ = self._locate()
+            ps = self.dem.particles
             if self.two_way:
                 self._void_fraction(cells)
             now = time.perf_counter()
@@ -484,15 +532,22 @@ class CouplingManager:
         T.forces += t2 - t1
 
         moving = self.two_way and n and not self.config.frozen_particles
-        if moving:
-            amp = exchange_amplification(dt_f, beta, ps.mass[:n] + added, eps,
-                                         self._pressure_force, self.config.exchange)
+        if self.two_way and not self.config.frozen_particles:  # on every rank: collective
             # the median particle's: a bed oscillates as a whole, and its densest cells (single
             # tetrahedra at α_f 0.55 in a bed at 0.76) do not set it off (measured in
             # scenes/fluidised_bed.toml, held: median 0.6-0.8 in the first second, 1.2 later, the
             # largest particle's 2-3, and a stable bed)
-            live = ps.alive[:n] & inside  # the fields, so amp, are the same on every rank
-            self.last_exchange_amplification = float(np.median(amp[live])) if live.any() else 0.0
+            med, k = 0.0, 0
+            if moving:
+                amp = exchange_amplification(dt_f, beta, ps.mass[:n] + added, eps,
+                                             self._pressure_force, self.config.exchange)
+                live = ps.alive[:n] & inside
+                k = int(np.count_nonzero(live))
+                med = float(np.median(amp[live])) if k else 0.0
+            if self.comm.size > 1:  # the ranks' medians, weighted by their particles
+                tot = self.comm.allreduce(k, op=dx.MPI.SUM)
+                med = self.comm.allreduce(med * k, op=dx.MPI.SUM) / tot if tot else 0.0
+            self.last_exchange_amplification = med
 
         N, dt_p = self.sub_steps(dt_f)
         gid_before = ps.gid[:n].copy()
@@ -539,15 +594,8 @@ class CouplingManager:
             to_fluid = to_fluid - added[:, None] * (ps.v[:m] - v_before) / dt_f
         if basset is not None:  # the Basset force felt over the step, for the fluid
             to_fluid = to_fluid + basset[0] + basset[1][:, None] * (v_before - v_mean)
-        cells = self._locate()
-        t4 = time.perf_counter()
-        T.locate += t4 - t3
-
+        payload = None
         if self.two_way:
-            if not self.config.frozen_particles:  # frozen: α_f as set by initialise()
-                self._void_fraction(cells)
-            t5 = time.perf_counter()
-            T.void_fraction += t5 - t4
             u_drag = u
             if respond:  # the fluid velocity the particles saw at their velocity over the step:
                 # continuity's -δu/δv = (1 - α)/α = gain without the pressure force, less 1
@@ -555,19 +603,37 @@ class CouplingManager:
             # the fluid's mean force on each particle over the step (the momentum it received)
             f_p = to_fluid + beta[:, None] * (u_drag - v_mean)
             alive = ps.alive[:m]
-            self.last_force_sum = f_p[alive].sum(axis=0)
+            self.last_force_sum = self._allsum(f_p[alive].sum(axis=0))
             c = self._drag_coefficient(beta, beta_seen, ps.mass[:m] + added, eps, N, dt_p, dt_f,
                                        respond)
-            if self.implicit:  # the last solve paid `prepaid`; the rest goes explicitly
-                rest = f_p - prepaid
-                self.vf.update_source(rest)
+            # what the fluid is given explicitly: with the implicit drag, less what the last
+            # solve paid in advance
+            rest = f_p - prepaid if self.implicit else f_p
+            rest_sum = self._allsum(rest[alive].sum(axis=0))
+            payload = np.column_stack([rest, c])  # rows go with particles that change rank
+        t35 = time.perf_counter()
+        T.forces += t35 - t3
+        cells, payload = self._locate(payload)
+        ps = self.dem.particles
+        m = ps.n
+        t4 = time.perf_counter()
+        T.locate += t4 - t35
+
+        if self.two_way:
+            if not self.config.frozen_particles:  # frozen: α_f as set by initialise()
+                self._void_fraction(cells)
+            t5 = time.perf_counter()
+            T.void_fraction += t5 - t4
+            rest, c = payload[:, :3], payload[:, 3]
+            self.vf.update_source(self._with_ghosts(rest))
+            if self.implicit:  # the last solve paid `prepaid`; the rest went explicitly
                 c = self._implicit_share(c, cells, dt_f)
                 self._c_by_gid[ps.gid[:m]] = c
-                self.vf.update_drag(c, ps.v[:m])
-                self.last_source_integral = (self.vf.source_integral() + rest[alive].sum(axis=0)
+                v = ps.v[:m]  # a ghost's own copy holds a half-step velocity: its owner's
+                self.vf.update_drag(self._with_ghosts(c), self._with_ghosts(v))
+                self.last_source_integral = (self.vf.source_integral() + rest_sum
                                              - self.last_force_sum + self._prepay_residual)
             else:
-                self.vf.update_source(f_p)
                 self.last_source_integral = self.vf.source_integral()
                 self._check_relaxation(c, dt_f)
             T.source += time.perf_counter() - t5
@@ -603,7 +669,7 @@ class CouplingManager:
         self._c_by_gid = grown(self._c_by_gid, ps.next_gid, 0.0)
         c = np.where(inside, self._c_by_gid[ps.gid[:n]], 0.0)  # inserted ones: 0
         prepaid = c[:, None] * (u - ps.v[:n])
-        self._prepay_residual = self._paid + prepaid.sum(axis=0)
+        self._prepay_residual = self._paid + self._allsum(prepaid.sum(axis=0))
         return prepaid
 
     def _drag_coefficient(self, beta, beta_seen, mass, alpha, N, dt_p, dt_f, respond):
@@ -639,16 +705,17 @@ class CouplingManager:
         m = ps.n
         r = np.zeros(m)
         field = self._relaxation_numbers(c, dt_f)
+        rows = len(self._rows()[0])
         if self.config.void_fraction == "smoothed":  # K_s and α_f at the particle
             mine = np.flatnonzero(cells >= 0)
             if len(mine):
                 x, cl = ps.x[mine], cells[mine].astype(np.int32)
                 k = np.asarray(vf.K_s.eval(x, cl)).ravel()
                 r[mine] = dt_f * k / (self.rho * np.asarray(vf.alpha.eval(x, cl)).ravel())
-        elif len(vf.rows):
-            r = np.bincount(vf.rows, weights=vf.weights * field[vf.cells], minlength=m)
-        r = self._allsum(r)
-        self.last_relaxation = float(r.max(initial=0.0))
+        else:  # the cells of a particle's sample points, on whichever rank they are
+            r = self._owned_sum(np.bincount(vf.rows, weights=vf.weights * field[vf.cells],
+                                            minlength=rows))
+        self.last_relaxation = self.comm.allreduce(float(r.max(initial=0.0)), op=dx.MPI.MAX)
         self.max_relaxation = max(self.max_relaxation, self.last_relaxation)
         with np.errstate(divide="ignore", invalid="ignore"):
             return c * np.where(r > R, 1 - R / r, 0.0)
@@ -658,6 +725,7 @@ class CouplingManager:
         cell, or per P1 node of the smoothed density with ``smoothed`` (collective); sets the
         void fraction's K (and K_s)."""
         vf = self.vf
+        c = self._with_ghosts(c)
         if self.config.void_fraction == "smoothed":
             return dt_f * vf.smoothed_drag_density(c) / (self.rho * vf.alpha.x.array)
         vf._set_drag_density(c)
@@ -687,9 +755,12 @@ class CouplingManager:
     def state(self) -> dict:
         """The manager's own evolving state on this rank (the fluid and DEM have theirs)."""
         t = self.times.as_dict()
+        own = self.own
         d = {"cell_by_gid": self._cell_by_gid.copy(),
              "counters": np.array([self.steps, self.outside, self.vf.bound_hits,
                                    self.loc.searches, self.loc.neighbour_hits]),
+             "ownership": np.array([own.seen_gid, own.handed_over, own.lost_searched]
+                                   if own is not None else [0, 0, 0]),
              "times": np.array([t[k] for k in t])}
         if self.walk is not None:
             d.update(self.walk.state())
@@ -711,6 +782,10 @@ class CouplingManager:
         (self.steps, self.outside, self.vf.bound_hits, self.loc.searches,
          self.loc.neighbour_hits) = counters[:5]
         self._gid_stepped = self.dem.particles.next_gid
+        self._n_located = self.dem.particles.n
+        if self.own is not None:
+            self.own.seen_gid, self.own.handed_over, self.own.lost_searched = (
+                int(v) for v in d["ownership"])
         for k, v in zip(self.times.as_dict(), d["times"]):
             setattr(self.times, k, float(v))
         if self.walk is not None:
@@ -721,6 +796,52 @@ class CouplingManager:
             self.basset.restore(d)
         self._located = True
 
+    # --- the particles of every rank (outputs, insertion) --------------------------------------------
+    def gathered_particles(self):
+        """A ParticleSet of every rank's live particles, ordered by id, on rank 0 (None on the
+        others); this rank's own set on one rank (collective; for output intervals, not
+        steps)."""
+        from dem.particles import FIELDS, ParticleSet
+        ps = self.dem.particles
+        if self.comm.size == 1:
+            return ps
+        live = np.flatnonzero(ps.alive[: ps.n])
+        parts = self.comm.gather({f: getattr(ps, f)[live] for f in FIELDS}, root=0)
+        if self.comm.rank != 0:
+            return None
+        d = {f: np.concatenate([p[f] for p in parts]) for f in FIELDS}
+        order = np.argsort(d["gid"], kind="stable")
+        d = {f: a[order] for f, a in d.items()}
+        d["next_gid"] = np.int64(ps.next_gid)
+        return ParticleSet.from_state(d)
+
+    def gathered_records(self) -> dict | None:
+        """The DEM's impact records of every rank on rank 0, in time order (None on the others;
+        collective)."""
+        rec = self.dem.impact_records()
+        if self.comm.size == 1:
+            return rec
+        parts = self.comm.gather(rec, root=0)
+        if self.comm.rank != 0:
+            return None
+        out = {k: np.concatenate([p[k] for p in parts]) for k in rec}
+        order = np.lexsort((out["gid"], out["t"]))
+        return {k: a[order] for k, a in out.items()}
+
+    def particles_near(self, lo, hi):
+        """(x, radius) of every rank's live particles whose centres lie within a diameter of
+        the box [lo, hi], ordered by id, the same on every rank (what an inserter must not
+        overlap; collective)."""
+        ps = self.dem.particles
+        n = ps.n
+        x, r = ps.x[:n], ps.radius[:n]
+        reach = 2.0 * self.comm.allreduce(float(r.max(initial=0.0)), op=dx.MPI.MAX)
+        sel = np.flatnonzero(ps.alive[:n] & np.all((x >= np.asarray(lo) - reach)
+                                                   & (x <= np.asarray(hi) + reach), axis=1))
+        a = np.vstack(self.comm.allgather(np.column_stack([ps.gid[sel], x[sel], r[sel]])))
+        a = a[np.argsort(a[:, 0], kind="stable")]
+        return a[:, 1:4], a[:, 4]
+
     # --- diagnostics --------------------------------------------------------------------------------
     def momentum_balance(self) -> float:
         """|∫S dx + Σ F| / |Σ F| of the last step (0 when there is no force)."""
@@ -729,18 +850,29 @@ class CouplingManager:
             return 0.0
         return float(np.linalg.norm(self.last_source_integral + self.last_force_sum) / s)
 
+    def total(self, v) -> int:
+        """A per-rank count summed over the ranks (collective)."""
+        return int(self.comm.allreduce(int(v), op=dx.MPI.SUM))
+
     def summary(self) -> dict:
+        """Headline numbers, over every rank (collective)."""
+        own = self.own
         return {"coupling_mode": self.config.mode, "coupling_steps": self.steps,
-                "particles": int(self.dem.particles.n_alive), "particles_removed": self.dem.removed,
-                "particle_steps_outside_mesh": self.outside,
-                "alpha_min_bound_hits": self.vf.bound_hits,
+                "particles": self.total(self.dem.particles.n_alive),
+                "particles_removed": self.total(self.dem.removed),
+                "particle_steps_outside_mesh": self.total(self.outside),
+                "alpha_min_bound_hits": self.total(self.vf.bound_hits),
                 "momentum_balance_rel_error": self.momentum_balance(),
                 "relaxation_number": self.last_relaxation,
                 "relaxation_number_max": self.max_relaxation,
-                "relocated_by_tree_search": self.loc.searches,
-                "relocated_to_a_neighbour_cell": self.loc.neighbour_hits,
+                "relocated_by_tree_search": self.total(self.loc.searches),
+                "relocated_to_a_neighbour_cell": self.total(self.loc.neighbour_hits),
+                "ranks": self.comm.size,
+                "handed_over_to_another_rank": 0 if own is None else self.total(own.handed_over),
+                "searched_on_every_rank": 0 if own is None else own.lost_searched,
                 "dispersion": self.config.dispersion,
                 "coarse_graining": self.config.coarse_graining,
-                "dispersion_eddies": 0 if self.walk is None else self.walk.eddies,
-                "dispersion_eddies_shorter_than_step": 0 if self.walk is None else self.walk.short_eddies,
+                "dispersion_eddies": 0 if self.walk is None else self.total(self.walk.eddies),
+                "dispersion_eddies_shorter_than_step": (0 if self.walk is None
+                                                        else self.total(self.walk.short_eddies)),
                 "wall_coupled_s": self.times.as_dict()}

@@ -8,7 +8,8 @@ Methods (``coupling.void_fraction``):
   particle diameters (Peng et al. 2014, Powder Technol. 257:111).
 * ``sample-points``: as in the reference study (Ji et al. 2017), a k x k x k lattice in each
   particle's bounding box; the points inside the sphere share its volume and carry it to the
-  cells they lie in, so particles straddling cells and rank boundaries are split correctly.
+  cells they lie in, so particles straddling cells and rank boundaries are split correctly
+  (across ranks through the DEM's ghost copies).
 * ``smoothed``: an L2 projection with diffusion to P1, ∫ (φ ψ + L² ∇φ·∇ψ) = load, which
   conserves the particle volume (natural boundary conditions) and spreads a particle over about
   L (Lethe's and CFDEM's smoothing; L ≈ 2 d_p).  The load (``smoothing_deposit``) is
@@ -93,9 +94,12 @@ class VoidFraction:
         self._int_forms = None
 
     # --- distribution -----------------------------------------------------------------------------
-    def distribute(self, x, radius, cells) -> None:
+    def distribute(self, x, radius, cells, halo=None) -> None:
         """Set the (particle, cell, weight) triplets for particles at x (n, 3) whose centres lie
-        in ``cells`` (owned cell or -1; collective under MPI)."""
+        in ``cells`` (owned cell or -1).  Under MPI the rows are those of a DEM split over the
+        ranks (:mod:`dem.halo`): this rank's particles, then the ``halo``'s ghosts (copies of
+        the other ranks' particles near this one, ``cells`` -1), whose sample points may fall in
+        this rank's cells (collective)."""
         if self.method != "sample-points":
             rows = np.flatnonzero(cells >= 0)
             self.rows, self.cells, self.weights = rows, cells[rows], np.ones(len(rows))
@@ -105,14 +109,18 @@ class VoidFraction:
             return
         m = len(self.offsets)
         n = len(x)
-        comm = self.msh.comm
+        if self.msh.comm.size > 1 and halo is None:
+            raise CouplingError("coupling.void_fraction = 'sample-points' under MPI: the "
+                                "particles must come with their ghosts (a split DEM's halo)")
+        own = n - (halo.n_ghost if halo is not None else 0)
         # a particle whose sphere lies in its centre's cell has all its points there (most of
-        # them: 100 um in cells of 1-3 mm): only the others go through the lattice
-        whole = (self.loc.clearance(x, cells) >= radius).astype(np.int8)
-        if comm.size > 1:  # flagged by the owner: the other ranks skip it too
-            comm.Allreduce(dx.MPI.IN_PLACE, whole, op=dx.MPI.MAX)
-        inner = np.flatnonzero((whole == 1) & (cells >= 0))
-        part = np.flatnonzero(whole == 0)
+        # them: 100 um in cells of 1-3 mm): only the others go through the lattice; its owner
+        # knows, and tells the ranks that hold a copy
+        whole = self.loc.clearance(x[:own], cells[:own]) >= radius[:own]
+        if halo is not None:
+            whole = np.concatenate([whole, halo.forward(whole.astype(float)) > 0.5])
+        inner = np.flatnonzero(whole & (cells >= 0))
+        part = np.flatnonzero(~whole)
         lo, hi = self.loc.box
         xp, rp = x[part], radius[part]
         sel = np.flatnonzero(np.all((xp + rp[:, None] >= lo) & (xp - rp[:, None] <= hi), axis=1)
@@ -120,20 +128,13 @@ class VoidFraction:
         near = part[sel]
         P = (x[near, None, :] + radius[near, None, None] * self.offsets[None]).reshape(-1, 3)
         pc = self.loc.update(P, np.repeat(cells[near], m))
-        if comm.size > 1:  # a point on a face between ranks: the lowest rank keeps it
-            idx = np.repeat(sel, m) * m + np.tile(np.arange(m), len(near))
-            have = np.full(len(part) * m, comm.size, dtype=np.int32)
-            have[idx[pc >= 0]] = comm.rank
-            owner = np.empty_like(have)
-            comm.Allreduce(have, owner, op=dx.MPI.MIN)
-            pc[owner[idx] != comm.rank] = -1
         prow = np.repeat(near, m)
         hit = pc >= 0
         count = np.bincount(prow[hit], minlength=n).astype(np.float64)
-        if comm.size > 1:
-            tot = np.empty_like(count)
-            comm.Allreduce(count, tot, op=dx.MPI.SUM)
-            count = tot
+        if halo is not None:  # the points the other ranks found, summed at the owner and shared
+            # (a point on a face between ranks counts on both: the weights still sum to one)
+            mine = count[:own] + halo.reverse(count[own:], own)
+            count = np.concatenate([mine, halo.forward(mine)])
         rows, cl = prow[hit], pc[hit]
         # combine the points of one particle in one cell
         key = rows * (self.loc.n_owned + 1) + cl
@@ -142,7 +143,7 @@ class VoidFraction:
         rows = uk // (self.loc.n_owned + 1)
         # a particle whose lattice misses the mesh entirely (e.g. far into a wall) keeps its
         # volume in its centre cell, as one wholly inside it does
-        lost = np.flatnonzero((count == 0) & (cells >= 0) & (whole == 0))
+        lost = np.flatnonzero((count == 0) & (cells >= 0) & ~whole)
         keep = np.concatenate([inner, lost])
         self.rows = np.concatenate([rows, keep])
         self.cells = np.concatenate([uk % (self.loc.n_owned + 1), cells[keep]])

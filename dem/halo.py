@@ -158,6 +158,42 @@ class Halo:
         ps.x[n:n + g], ps.v[n:n + g], ps.omega[n:n + g] = data[:, 0:3], data[:, 3:6], data[:, 6:9]
         self.exchanges += 1
 
+    def _blocks(self) -> np.ndarray:
+        return np.concatenate([[0], np.cumsum(self.recv_counts)])
+
+    def forward(self, values) -> np.ndarray:
+        """Per-particle ``values`` of the owned rows ((n, ...) array) -> the same for the
+        ghost rows, from their owners (collective)."""
+        a = np.asarray(values, dtype=np.float64)
+        tail = a.shape[1:]
+        w = int(np.prod(tail))
+        flat = a.reshape(len(a), w)
+        parts = {q: flat[rows] for q, rows in self.send.items()}
+        data, _ = alltoallv_known(self.comm, parts, w, self.recv_counts)
+        return data.reshape((len(data),) + tail)
+
+    def reverse(self, values, n: int) -> np.ndarray:
+        """Per-ghost ``values`` ((n_ghost, ...)) summed into the owners' rows: returns (n, ...)
+        of what the other ranks' copies of this rank's n owned particles hold (collective)."""
+        a = np.asarray(values, dtype=np.float64)
+        tail = a.shape[1:]
+        w = int(np.prod(tail))
+        flat = a.reshape(len(a), w)
+        offs = self._blocks()
+        parts = {q: flat[offs[q]:offs[q + 1]] for q in range(self.comm.size)
+                 if q != self.comm.rank and self.recv_counts[q]}
+        sizes = np.zeros(self.comm.size, dtype=np.int64)
+        for q, rows in self.send.items():
+            sizes[q] = len(rows)
+        data, _ = alltoallv_known(self.comm, parts, w, sizes)
+        out = np.zeros((n, w))
+        start = 0
+        for q in sorted(self.send):
+            k = len(self.send[q])
+            np.add.at(out, self.send[q], data[start:start + k])
+            start += k
+        return out.reshape((n,) + tail)
+
     def state(self) -> dict:
         sizes = np.array([len(self.send.get(q, ())) for q in range(self.comm.size)],
                          dtype=np.int64)

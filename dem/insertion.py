@@ -133,19 +133,34 @@ class Inserter:
         return (np.asarray(reg.centre, float) + np.outer(r * np.cos(phi), self._t1)
                 + np.outer(r * np.sin(phi), self._t2) + np.outer(travelled, self._n))
 
-    def insert(self, particles, dt: float) -> int:
+    def reach(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) of a box that holds every point the next ``insert(.., dt)`` may place a
+        centre at (existing particles farther than a diameter from it cannot be in the way)."""
+        reg = self.region
+        if isinstance(reg, Box):
+            return np.asarray(reg.lower, float), np.asarray(reg.upper, float)
+        c = np.asarray(reg.centre, float)
+        h = reg.radius + abs(float(self.velocity @ self._n)) * dt
+        return c - h, c + h
+
+    def insert(self, particles, dt: float, existing=None) -> int:
         """Insert what the rate owes over the coming interval ``dt``; returns how many were
-        placed."""
+        placed.  ``existing`` (x, radius): the particles new ones must not overlap, if not
+        those of ``particles`` (a DEM split over ranks passes every rank's particles near the
+        region, in the same order everywhere, so that every rank inserts the same ones)."""
         self.owed += self.rate * dt
         k = int(self.owed)
         if k == 0:
             return 0
         d = self.size.sample(self.rng, k)
         r_new = 0.5 * d
-        n = particles.n
-        alive = particles.alive[:n]
-        old_x = particles.x[:n][alive]
-        old_r = particles.radius[:n][alive]
+        if existing is None:
+            n = particles.n
+            alive = particles.alive[:n]
+            old_x = particles.x[:n][alive]
+            old_r = particles.radius[:n][alive]
+        else:
+            old_x, old_r = (np.asarray(a, float) for a in existing)
         tree = cKDTree(old_x) if len(old_x) else None
         rmax_old = float(old_r.max()) if len(old_r) else 0.0
         placed_x, placed_r = [], []

@@ -221,12 +221,12 @@ class DEMSolver:
                 self.materials.require_pair(a, w, "particle-wall contacts")
 
     def rayleigh_time(self) -> float:
+        """The smallest Rayleigh time over the particles (over every rank's, with a halo)."""
         ps = self.particles
         r, m = ps.view("radius"), ps.view("material")
-        if len(r) == 0:
-            return math.inf
-        return min(self.materials.rayleigh_time(float(r[m == k].min()), int(k))
-                   for k in np.unique(m))
+        t = math.inf if len(r) == 0 else min(
+            self.materials.rayleigh_time(float(r[m == k].min()), int(k)) for k in np.unique(m))
+        return t if self.halo is None else -self.halo.max(-t)
 
     def check_dt(self, dt: float, force: bool = False) -> None:
         if not (dt > 0 and math.isfinite(dt)):
@@ -282,7 +282,7 @@ class DEMSolver:
             a[:m] = a[order]
             a[m:] = -1 if a is self.wfeat else 0.0  # rows a later insertion takes start clean
         if halo is not None:  # ghost rows [m, m + g): a grid over them and the owned ones
-            g = halo.build(ps, m, rmax + skin) if self.pair_contacts else 0
+            g = halo.build(ps, m, rmax + skin)  # also for the sample-point void fraction
             if ps.capacity > self._cap:
                 self._allocate(ps.capacity, m)
             if g:
@@ -428,12 +428,13 @@ class DEMSolver:
 
     _CARRIED = ("F", "T", "wfeat", "whist", "winfo")  # per-particle state a migrant takes along
 
-    def migrate(self, dest: np.ndarray) -> int:
+    def migrate(self, dest: np.ndarray, payload: np.ndarray | None = None):
         """Hand owned rows over: ``dest[i]`` is the rank that owns row i from now on (this
         rank: kept; -1: dropped, another rank keeps its copy).  A migrant takes its forces, its
-        wall contacts and its pair histories along; the neighbour list (and the ghosts) is
-        rebuilt at the next ``advance``.  Returns the number of rows that arrived (collective,
-        with a halo)."""
+        wall contacts and its pair histories along, and its row of the caller's ``payload``
+        ((n, k) floats); the neighbour list (and the ghosts) is rebuilt at the next
+        ``advance`` (or ``_ensure_list``).  Returns the payload of the new rows (kept rows in
+        their order, then the arrivals), or None (collective)."""
         from .halo import GHOST_FIELDS, alltoallv, pack, unpack
         halo = self.halo
         if halo is None:
@@ -442,6 +443,8 @@ class DEMSolver:
         n = ps.n
         me = halo.comm.rank
         dest = np.asarray(dest, dtype=np.int64)
+        pay = (np.zeros((n, 0)) if payload is None else np.asarray(payload, float).reshape(
+            n, int(np.prod(np.shape(payload)[1:]))))
         if dest.shape != (n,) or np.any((dest < -1) | (dest >= halo.comm.size)):
             raise DEMError(f"migrate: dest must be {n} ranks in [-1, {halo.comm.size})")
         # pair histories by gid pair, sent to every new owner of either particle
@@ -482,9 +485,9 @@ class DEMSolver:
             if q != me and len(rows):
                 extra = [getattr(self, k)[rows].reshape(len(rows), w).astype(np.float64)
                          for k, w in zip(self._CARRIED, widths)]
-                parts[q] = np.hstack([pack(ps, rows, GHOST_FIELDS)] + extra)
+                parts[q] = np.hstack([pack(ps, rows, GHOST_FIELDS)] + extra + [pay[rows]])
         nf = sum(int(np.prod(getattr(ps, f).shape[1:])) for f in GHOST_FIELDS)
-        width = nf + sum(widths)
+        width = nf + sum(widths) + pay.shape[1]
         got, _ = alltoallv(halo.comm, parts, width)
         keep = np.flatnonzero(dest == me)
         k = len(got)
@@ -514,7 +517,10 @@ class DEMSolver:
         self._carried = (uk, allf[first], allv[first])
         self._n_list = -1  # the list no longer matches the rows
         self._migrated_n = ps.n
-        return k
+        if payload is None:
+            return None
+        return np.concatenate([pay[keep], got[:, c:]]).reshape((len(keep) + k,)
+                                                               + np.shape(payload)[1:])
 
     # --- checkpoint -----------------------------------------------------------------------------------
     _STATE = ("start", "nbr", "hist", "tstart", "tlist", "near", "bounds", "spill", "x_ref", "F",
@@ -539,6 +545,7 @@ class DEMSolver:
             g = self.halo.n_ghost
             d["ghosts"] = pack(self.particles, np.arange(n, n + g), GHOST_FIELDS)
             d.update(self.halo.state())
+            d["migrated_n"] = np.int64(self._migrated_n)
             if self._carried is not None:
                 d["carried_keys"], d["carried_flip"], d["carried_vals"] = self._carried
         return d
@@ -589,6 +596,7 @@ class DEMSolver:
             self.particles.alive[n:n + g] = True
             self._carried = ((d["carried_keys"], d["carried_flip"], d["carried_vals"])
                              if "carried_keys" in d else None)
+            self._migrated_n = int(d["migrated_n"])
 
     # --- diagnostics --------------------------------------------------------------------------------
     def kinetic_energy(self) -> float:

@@ -14,6 +14,7 @@ from coupling.errors import CouplingError
 from coupling.forces import beetstra, di_felice, gidaspow, rong, schiller_naumann
 from coupling.locate import Locator
 from coupling.manager import CouplingConfig, CouplingManager
+from coupling.ownership import Ownership
 from coupling.voidfraction import VoidFraction
 from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet
 from fem_fluid import _dolfinx as dx
@@ -196,16 +197,29 @@ def test_sample_point_void_fraction_is_the_point_by_point_count(comm):
     equals a plain count: each lattice point tree-searched, a particle's volume split over the
     cells by the share of its points found there.  Spheres of 0.4-2.4 mm in cells of about
     3.3 mm, so that many straddle faces (and, on 2 ranks, the rank boundary) and some stick
-    out of the box; to round-off, on 1 and 2 ranks."""
+    out of the box; to round-off, on 1 and 2 ranks (where each rank holds the particles in its
+    cells and ghost copies of the others')."""
     tm = _box(comm)
     loc = Locator(tm.mesh)
     vf = VoidFraction(tm.mesh, loc, method="sample-points", points_per_axis=4)
     rng = np.random.default_rng(7)
     x = rng.uniform([0.0005] * 3, [0.0195, 0.0195, 0.0395], (400, 3))
     r = rng.uniform(2e-4, 1.2e-3, len(x))
-    cells = loc.claim(loc.update(x, np.full(len(x), -1), shared=True))
-    vf.distribute(x, r, cells)
-    vf.update_alpha(r)
+    ps = ParticleSet()
+    ps.add(x, r, RHO_P)
+    dem = DEMSolver(ps, _materials(), pair_contacts=False)
+    cells = loc.update(x, np.full(len(x), -1))
+    halo = None
+    if comm.size > 1:  # the particles go to the ranks whose cells hold their centres
+        own = Ownership(comm, loc, dem)
+        cells, _ = own.locate(np.full(len(x), -1))
+        halo = own.halo
+        ps = dem.particles
+        assert comm.allreduce(ps.n) == len(x) and comm.allreduce(halo.n_ghost) > 0
+    k = ps.n + (halo.n_ghost if halo else 0)
+    vf.distribute(ps.x[:k], ps.radius[:k],
+                  np.concatenate([cells, np.full(k - ps.n, -1)]), halo)
+    vf.update_alpha(ps.radius[:k])
     got = vf.alpha_p.x.array[vf._dof] * vf.volume
 
     m = len(vf.offsets)
@@ -218,7 +232,8 @@ def test_sample_point_void_fraction_is_the_point_by_point_count(comm):
     hit = pc >= 0
     vp = 4 / 3 * np.pi * r**3
     want = np.bincount(pc[hit], weights=(vp / count)[row[hit]], minlength=loc.n_owned)
-    whole = comm.allreduce(np.count_nonzero(loc.clearance(x, cells) >= r))
+    whole = comm.allreduce(np.count_nonzero(loc.clearance(ps.x[:ps.n], cells)
+                                            >= ps.radius[:ps.n]))
     assert 20 < whole < len(x) - 20  # both the shortcut and the lattice are taken
     assert np.allclose(got, want, rtol=1e-12, atol=1e-12 * vp.max())
     total = comm.allreduce(got.sum())
@@ -238,15 +253,20 @@ def _settling(comm, mode, d, mu, dt, steps, forces=("drag:schiller-naumann", "pr
                          {k: NoSlip() for k in tm.facet_names}, dem,
                          CouplingConfig(mode=mode, forces=forces, coarse_graining=coarse_graining,
                                         **config))
-    def owner():
-        return comm.allreduce(comm.rank if cm._cell_by_gid[0] >= 0 else comm.size, op=dx.MPI.MIN)
+    def owner():  # under MPI only the rank whose cell holds the sphere has it
+        mine = dem.particles.n > 0 and cm._cell_by_gid[0] >= 0
+        return comm.allreduce(comm.rank if mine else comm.size, op=dx.MPI.MIN)
+
+    def settling_speed():
+        p = dem.particles
+        return comm.allreduce(-p.v[0, 2] if p.n else 0.0, op=dx.MPI.SUM)
 
     cm.initialise()
     t, v, owners = [], [], [owner()]  # the start too: the first step may already cross
     for _ in range(steps):
         cm.step(dt)
         t.append(dem.t)
-        v.append(-ps.v[0, 2])
+        v.append(settling_speed())
         owners.append(owner())
     return np.array(t), np.array(v), cm, owners
 
@@ -675,8 +695,10 @@ def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0, extra=())
     if drag == "implicit":
         fluid -= dt * cm._paid  # paid for a step the particles have not taken yet
     assert np.all(ps.view("alive"))
-    lost = p0 - (ps.view("mass")[:, None] * ps.view("v")).sum(axis=0)
-    return fluid, lost, max(balance), float(np.abs(ps.view("v")).max()), cm.max_relaxation
+    # under MPI each rank holds the particles in its cells now
+    p1 = comm.allreduce((ps.view("mass")[:, None] * ps.view("v")).sum(axis=0), op=dx.MPI.SUM)
+    vmax = comm.allreduce(float(np.abs(ps.view("v")).max(initial=0.0)), op=dx.MPI.MAX)
+    return fluid, p0 - p1, max(balance), vmax, cm.max_relaxation
 
 
 @pytest.mark.mpi

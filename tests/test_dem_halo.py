@@ -86,3 +86,29 @@ def test_a_split_heap_moves_as_the_whole_one_does():
                 X[s.particles.view("gid")], comm.size))))
         assert crossed > 0  # particles were handed over
         assert comm.allreduce(s.halo.n_ghost) > 0
+
+
+@pytest.mark.mpi
+def test_a_split_heap_restarts_bitwise_from_each_ranks_state():
+    """state() after 24 ms (the ghosts, the send lists and the pair histories of this rank
+    included), restored into a fresh solver: the next 4000 steps, with hand-overs every 100,
+    end bitwise where the uninterrupted run does."""
+    comm = MPI.COMM_WORLD
+    X, v = _bed()
+
+    def split():
+        s = _solver(Halo(comm))
+        s.particles.add(X, R, MAT.density, v=v)
+        s.migrate(np.where(_owner(X, comm.size) == comm.rank, comm.rank, -1))
+        return s
+
+    a = split()
+    _run(a, 12000, 100, 2e-6)  # landed: contacts with histories
+    saved = {k: np.copy(val) for k, val in a.state().items()}
+    _run(a, 4000, 100, 2e-6)
+    b = _solver(Halo(comm))
+    b.restore(saved)
+    _run(b, 4000, 100, 2e-6)
+    assert np.array_equal(_gathered(a, comm), _gathered(b, comm))
+    # the saved pairs in sliding contact (carried over the hand-over to the next list)
+    assert comm.allreduce(len(saved["carried_keys"])) > 100

@@ -18,6 +18,7 @@ from coupling.sweep import Case, _finished, apply_changes, case_texts, dump_toml
 from dem.io import save_records, write_vtk
 from dem.particles import ParticleSet
 from dem.walls import RECORD_COLUMNS, read_gmsh
+from fem_fluid import _dolfinx as dx
 from meshes import device
 from meshes.generators import generate
 
@@ -245,13 +246,18 @@ def test_report_refuses_a_directory_that_is_not_a_device_run(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
-    out = str(tmp_path_factory.mktemp("fpp") / "smoke")
+    comm = dx.MPI.COMM_WORLD
+    base = comm.bcast(str(tmp_path_factory.mktemp("fpp")) if comm.rank == 0 else None, root=0)
+    out = os.path.join(base, f"smoke{comm.size}")
     assert cli.main(["run", SMOKE, "-o", out]) == 0
+    comm.barrier()
     return out
 
 
+@pytest.mark.mpi
 def test_smoke_device_run_conserves_and_records(smoke_run):
-    """The coarse device with the seed's particles and forces, 10 ms after a 15 ms spin-up:
+    """The coarse device with the seed's particles and forces, 10 ms after a 15 ms spin-up
+    (on 2 ranks too, the particles handed from rank to rank as they cross the partition):
     every particle inserted is in the device or counted out, and none is ever outside the fluid
     mesh (the outlet removes them on its facets' innermost plane); the inflow is 3 x 22 m/s x the
     inlet areas (the inlets own their rims); the fluid-phase flux over all boundaries balances the
@@ -262,6 +268,8 @@ def test_smoke_device_run_conserves_and_records(smoke_run):
     assert s["particles"] + s["particles_removed"] == s["inserted"]
     assert s["particle_steps_outside_mesh"] == 0 and s["alpha_min_bound_hits"] == 0
     assert s["momentum_balance_rel_error"] < 1e-10
+    if s["ranks"] > 1:
+        assert s["handed_over_to_another_rank"] > 0
     _, path, _ = generate("fpp", {"level": "coarse"})
     a = sum(_area(*read_gmsh(path)[f"inlet_{k}"]) for k in (1, 2, 3))
     q_in = -(s["Q_inlet_1"] + s["Q_inlet_2"] + s["Q_inlet_3"])

@@ -127,6 +127,16 @@ class BassetHistory:
               self.c, self.g, self.decay, self.enter, self.w, self.born, self.y, out)
         return out
 
+    def tables(self, n_gid: int) -> list:
+        """The per-gid arrays, at least ``n_gid`` long (what a particle that changes rank takes
+        along)."""
+        self.w = grown(self.w, n_gid, 0.0)
+        self.born = grown(self.born, n_gid, -1)
+        if self.y is None:
+            return [self.w, self.born]
+        self.y = grown(self.y, n_gid, 0.0)
+        return [self.w, self.born, self.y]
+
     def state(self) -> dict:
         return {"basset_w": self.w.copy(), "basset_born": self.born.copy(),
                 "basset_y": self.y.copy() if self.y is not None else np.zeros(0),

@@ -1,0 +1,111 @@
+"""Which rank owns which particle: the one whose fluid cell holds its centre (DESIGN.md, "Scale").
+
+Under MPI the DEM is split over the ranks (:mod:`dem.halo`): a rank advances the particles it
+owns and keeps ghost copies of the others' near its part of the mesh.  At each location (once a
+fluid step) a rank finds its particles in its own cells (their last cell, its neighbours, then
+its tree, :class:`coupling.locate.Locator`), and hands over the ones that left:
+
+* rows inserted since the last location are on every rank (each rank inserts the same ones);
+  each rank searches them, the lowest rank that finds one keeps it, one no rank finds (upstream
+  of its inlet, in a wall) goes to rank 0, which holds it as outside the mesh (no fluid forces)
+  until a rank finds it;
+* a particle its owner no longer finds is looked for on every rank: the lost rows are
+  all-gathered and tree-searched, and the lowest rank that finds one takes it over.  What is
+  gathered is the particles that crossed a rank boundary or are outside the mesh in this step,
+  O(the partition's surface), not every particle; a first step, which an exchange with the
+  neighbouring ranks only would replace.  One no rank finds stays where it is (outside).
+
+A particle that changes rank takes its DEM state along (:meth:`dem.DEMSolver.migrate`), the
+rows of the caller's per-gid tables (the implicit drag's c, the eddies, the Basset history), and
+its row of the step's per-particle arrays (the ``payload``); the neighbour list and the ghosts
+are rebuilt right away, so that the void fraction and source of the step see them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dem.halo import Halo
+from fem_fluid import _dolfinx as dx
+
+
+class Ownership:
+    def __init__(self, comm, loc, dem):
+        self.comm, self.loc, self.dem = comm, loc, dem
+        self.seen_gid = 0  # particles with smaller ids have an owner
+        if dem.halo is None:
+            dem.halo = Halo(comm, region=loc.box)
+        else:  # a DEM already split (by an earlier manager on this mesh) has owners for all
+            self.seen_gid = int(comm.allreduce(int(dem.particles.next_gid), op=dx.MPI.MAX))
+        self.halo = dem.halo
+        self.handed_over = 0  # particles that changed rank (this rank sent)
+        self.lost_searched = 0  # particle-locations searched on every rank
+
+    def _first_finder(self, found) -> np.ndarray:
+        """The lowest rank with ``found >= 0`` per row (rows the same on every rank; size where
+        no rank found it)."""
+        have = np.where(found >= 0, self.comm.rank, self.comm.size).astype(np.int64)
+        owner = np.empty_like(have)
+        self.comm.Allreduce(have, owner, op=dx.MPI.MIN)
+        return owner
+
+    def locate(self, cell_by_gid: np.ndarray, tables=(), payload=None):
+        """Owned cell of every row after the hand-over (-1: outside the mesh), and the payload
+        rows in the new row order (collective).  ``cell_by_gid`` (updated in place) holds each
+        particle's last cell; ``tables`` are per-gid arrays (first axis the gid, at least
+        ``next_gid`` long) whose rows go with a particle that changes rank."""
+        comm, loc, ps = self.comm, self.loc, self.dem.particles
+        me, n = comm.rank, ps.n
+        gid = ps.gid[:n]
+        alive = ps.alive[:n]
+        new = gid >= self.seen_gid
+        cells = np.full(n, -1, dtype=np.int64)
+        old = np.flatnonzero(~new & alive)
+        cells[old] = loc.update(ps.x[old], cell_by_gid[gid[old]])
+        dest = np.full(n, me, dtype=np.int64)
+        fresh = np.flatnonzero(new)  # the same rows, in the same order, on every rank
+        if len(fresh):
+            found = loc.update(ps.x[fresh], np.full(len(fresh), -1))
+            owner = self._first_finder(found)
+            owner[owner == comm.size] = 0
+            dest[fresh] = np.where(owner == me, me, -1)
+            cells[fresh] = np.where(owner == me, found, -1)
+        self.seen_gid = int(ps.next_gid)
+        lost = np.flatnonzero(~new & alive & (cells < 0))
+        mine_lost = np.column_stack([gid[lost].astype(float), ps.x[lost]])
+        every = np.vstack(comm.allgather(mine_lost))
+        if len(every):
+            self.lost_searched += len(every)
+            found = loc.search(every[:, 1:])
+            owner = self._first_finder(found)
+            takes = np.flatnonzero(owner == me)
+            cell_by_gid[every[takes, 0].astype(np.int64)] = found[takes]
+            offs = np.cumsum([0] + comm.allgather(len(lost)))
+            theirs = owner[offs[me]:offs[me + 1]]
+            dest[lost] = np.where(theirs < comm.size, theirs, me)
+        cell_by_gid[gid] = np.where(dest == me, cells, cell_by_gid[gid])
+        if not self.halo.any(np.any(dest != me)):
+            return cells, payload
+        widths = [int(np.prod(t.shape[1:])) for t in tables]
+        cols = [np.asarray(t[gid]).reshape(n, w).astype(float) for t, w in zip(tables, widths)]
+        if payload is not None:
+            payload = np.asarray(payload, float)
+            cols.append(payload.reshape(n, int(np.prod(payload.shape[1:]))))
+        extra = np.hstack([np.zeros((n, 0))] + cols)
+        self.handed_over += int(np.count_nonzero((dest != me) & (dest >= 0)))
+        extra = self.dem.migrate(dest, extra)
+        order = self.dem._ensure_list()  # the ghosts of the new split, for this step's α_f and S
+        if order is not None:
+            extra = extra[order]
+        ps = self.dem.particles
+        m = ps.n
+        gid = ps.gid[:m]
+        c = 0
+        for t, w in zip(tables, widths):
+            t[gid] = extra[:, c:c + w].reshape((m,) + t.shape[1:]).astype(t.dtype)
+            c += w
+        cells = cell_by_gid[gid].copy()
+        cells[~ps.alive[:m]] = -1
+        if payload is None:
+            return cells, None
+        return cells, extra[:, c:].reshape((m,) + np.shape(payload)[1:])
