@@ -8,9 +8,9 @@ bounding-box tree (10-50 us a point on DOLFINx 0.5, fine device mesh), whose can
 same barycentric test (DOLFINx 0.5's ``compute_colliding_cells`` misses points within ~1e-6 of
 a face).  Cells are taken as straight simplices: on a curved (second-order) mesh a point within
 the curvature of a boundary face may be reported outside.  Each rank searches its *owned* cells
-only (for particles, which every rank holds alike, only those that no rank found still in their
-cell or next to it), so a point has at most one owner (a point on a face between ranks: both
-find it; the lower rank keeps it, see :meth:`Locator.claim`).
+only, for the particles it owns (:mod:`coupling.ownership`); a point on a face between ranks is
+found by both, and where rows are alike on every rank the lower rank keeps it
+(:meth:`Locator.claim`).
 """
 
 from __future__ import annotations
@@ -162,12 +162,9 @@ class Locator:
         self.searches += len(x)
         return found
 
-    def update(self, x: np.ndarray, cells: np.ndarray, shared: bool = False) -> np.ndarray:
+    def update(self, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
         """Cells of x: kept where the point is still inside, or found in a cell next to it;
-        searched for elsewhere.  With ``shared`` (collective: every rank holds the same rows
-        x) a point its owner rank kept is searched nowhere else, so only the points that left
-        their cell's neighbourhood go through the trees; without it each rank searches every
-        point it does not keep."""
+        searched for in this rank's tree elsewhere (-1: not in this rank's cells)."""
         keep = self.inside(x, cells)
         out = np.where(keep, cells, -1)
         moved = np.flatnonzero(~keep & (cells >= 0))
@@ -178,23 +175,23 @@ class Locator:
             out[moved] = near
             keep = out >= 0
             self.neighbour_hits += int(np.count_nonzero(near >= 0))
-        comm = self.msh.comm
-        if shared and comm.size > 1:
-            kept = keep.astype(np.int8)
-            comm.Allreduce(dx.MPI.IN_PLACE, kept, op=dx.MPI.MAX)
-            redo = np.flatnonzero(kept == 0)
-        else:
-            redo = np.flatnonzero(~keep)
+        redo = np.flatnonzero(~keep)
         out[redo] = self.search(x[redo])
         return out
 
-    def claim(self, cells: np.ndarray) -> np.ndarray:
-        """Resolve points found on several ranks: the lowest rank keeps them; returns the cells
-        with -1 where another rank owns the point (collective)."""
+    def first_finder(self, cells: np.ndarray) -> np.ndarray:
+        """For rows that every rank holds alike, the lowest rank that found each (``cells``
+        >= 0 there), or the number of ranks where none did (collective)."""
         comm = self.msh.comm
-        if comm.size == 1:
-            return cells
         have = np.where(cells >= 0, comm.rank, comm.size).astype(np.int64)
+        if comm.size == 1:
+            return have
         owner = np.empty_like(have)
         comm.Allreduce(have, owner, op=dx.MPI.MIN)
-        return np.where(owner == comm.rank, cells, -1)
+        return owner
+
+    def claim(self, cells: np.ndarray) -> np.ndarray:
+        """Points found on several ranks (rows alike on every rank; a point on a face between
+        ranks): the lowest rank keeps them; returns the cells with -1 where another rank owns
+        the point (collective)."""
+        return np.where(self.first_finder(cells) == self.msh.comm.rank, cells, -1)

@@ -41,14 +41,6 @@ class Ownership:
         self.handed_over = 0  # particles that changed rank (this rank sent)
         self.lost_searched = 0  # particle-locations searched on every rank
 
-    def _first_finder(self, found) -> np.ndarray:
-        """The lowest rank with ``found >= 0`` per row (rows the same on every rank; size where
-        no rank found it)."""
-        have = np.where(found >= 0, self.comm.rank, self.comm.size).astype(np.int64)
-        owner = np.empty_like(have)
-        self.comm.Allreduce(have, owner, op=dx.MPI.MIN)
-        return owner
-
     def locate(self, cell_by_gid: np.ndarray, tables=(), payload=None):
         """Owned cell of every row after the hand-over (-1: outside the mesh), and the payload
         rows in the new row order (collective).  ``cell_by_gid`` (updated in place) holds each
@@ -66,7 +58,7 @@ class Ownership:
         fresh = np.flatnonzero(new)  # the same rows, in the same order, on every rank
         if len(fresh):
             found = loc.update(ps.x[fresh], np.full(len(fresh), -1))
-            owner = self._first_finder(found)
+            owner = loc.first_finder(found)
             owner[owner == comm.size] = 0
             dest[fresh] = np.where(owner == me, me, -1)
             cells[fresh] = np.where(owner == me, found, -1)
@@ -77,7 +69,7 @@ class Ownership:
         if len(every):
             self.lost_searched += len(every)
             found = loc.search(every[:, 1:])
-            owner = self._first_finder(found)
+            owner = loc.first_finder(found)
             takes = np.flatnonzero(owner == me)
             cell_by_gid[every[takes, 0].astype(np.int64)] = found[takes]
             offs = np.cumsum([0] + comm.allgather(len(lost)))

@@ -105,7 +105,7 @@ def _alpha_steps(comm, deposit, steps):
     jump = err = 0.0
     old = None
     for x in path:
-        cells = loc.claim(loc.update(x[None], cells, shared=True))
+        cells = loc.claim(loc.update(x[None], cells))
         vf.distribute(x[None], r, cells)
         vf.update_alpha(r)
         a = vf.alpha.x.array.copy()
@@ -153,42 +153,41 @@ def _start_above_a_rank_boundary(tm, comm):
 
 @pytest.mark.mpi
 def test_particles_that_stay_in_their_cell_are_searched_nowhere(comm):
-    """Shared rows (the replicated DEM): after the first location, a point its owner rank still
-    finds in its cell, or in a cell sharing a vertex with it, goes through no rank's tree;
-    points that moved further are searched, found by exactly one rank, and agree with a fresh
-    search."""
+    """Each rank locates the points it holds (the particles in its cells): after the first
+    location a point still in its cell, or in a cell sharing a vertex with it, goes through no
+    tree; points that moved further are searched, and agree with a fresh search."""
     tm = _box(comm)
     loc = Locator(tm.mesh)
     rng = np.random.default_rng(3)
     x = rng.uniform([0.001] * 3, [0.019, 0.019, 0.039], (2000, 3))
-    cells = loc.claim(loc.update(x, np.full(len(x), -1), shared=True))
+    cells = loc.claim(loc.update(x, np.full(len(x), -1)))
+    mine = cells >= 0
+    x, cells = x[mine], cells[mine]  # this rank's particles
+    assert comm.allreduce(len(x)) == 2000
     first = loc.searches
-    assert first == len(x)  # nothing known yet: every rank searches everything
-    cells = loc.claim(loc.update(x, cells, shared=True))
-    assert loc.searches == first  # nobody moved: no search at all (before: the others' rows)
+    cells = loc.update(x, cells)
+    assert loc.searches == first  # nobody moved: no search at all
 
-    def left(x, cells):  # points that left their owner's cell
-        return comm.allreduce(np.count_nonzero((cells >= 0) & ~loc.inside(x, cells)))
+    def left(x, cells):  # points that left their cell
+        return int(np.count_nonzero(~loc.inside(x, cells)))
 
-    # a short move (cells are about 3.3 mm): found next door, or searched on every rank
-    x[:100] += 1e-3 * rng.uniform(-1, 1, (100, 3))
+    # a short move (cells are about 3.3 mm): found next door, or searched
+    x[:50] += 1e-3 * rng.uniform(-1, 1, (50, 3))
     x = np.clip(x, 1e-4, [0.0199, 0.0199, 0.0399])
-    n_left, hits0 = left(x, cells), comm.allreduce(loc.neighbour_hits)
-    cells = loc.claim(loc.update(x, cells, shared=True))
-    hits, searched = comm.allreduce(loc.neighbour_hits) - hits0, loc.searches - first
-    assert n_left > 10 and hits + searched == n_left and hits > 0.8 * n_left
+    n_left, hits0 = left(x, cells), loc.neighbour_hits
+    cells = loc.update(x, cells)
+    hits, searched = loc.neighbour_hits - hits0, loc.searches - first
+    assert comm.allreduce(n_left) > 10
+    assert hits + searched == n_left and hits >= 0.8 * n_left
     # a move further than any cell's neighbours reach (12 mm, three cells): searched
-    far = np.flatnonzero(x[:, 0] < 0.0065)[:20]
+    far = np.flatnonzero((x[:, 0] < 0.0065) & (cells >= 0))[:10]
     x[far, 0] += 0.012
-    n_left, hits0, first = left(x, cells), comm.allreduce(loc.neighbour_hits), loc.searches
-    cells = loc.claim(loc.update(x, cells, shared=True))
-    assert n_left == 20 and loc.searches - first == 20
-    assert comm.allreduce(loc.neighbour_hits) == hits0
-    owners = np.zeros(len(x), dtype=np.int64)
-    comm.Allreduce((cells >= 0).astype(np.int64), owners, op=dx.MPI.SUM)
-    assert np.all(owners == 1)
-    fresh = loc.claim(loc.search(x))
-    assert np.array_equal(fresh, cells)
+    hits0, first = loc.neighbour_hits, loc.searches
+    gone = int(np.count_nonzero(cells < 0))  # left this rank's cells above: searched again
+    cells = loc.update(x, cells)
+    assert loc.searches - first == len(far) + gone
+    assert loc.neighbour_hits == hits0
+    assert np.array_equal(loc.search(x), cells)  # a point that left this rank's cells: -1
 
 
 @pytest.mark.mpi
