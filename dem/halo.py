@@ -51,25 +51,10 @@ def unpack(ps, start, data, fields) -> None:
 def alltoallv(comm, parts: dict, width: int) -> tuple[np.ndarray, np.ndarray]:
     """Send ``parts[q]`` ((k_q, width) float64) to rank q; returns what arrived, in rank order,
     and the number of rows from each rank (collective)."""
-    size = comm.size
-    counts = np.zeros(size, dtype=np.int64)
+    counts = np.zeros(comm.size, dtype=np.int64)
     for q, a in parts.items():
         counts[q] = len(a)
-    got = np.asarray(comm.alltoall(counts.tolist()), dtype=np.int64)
-    out = np.empty((int(got.sum()), width))
-    offs = np.concatenate([[0], np.cumsum(got)])
-    reqs = []
-    for q in range(size):
-        if got[q] and q != comm.rank:
-            reqs.append(comm.Irecv(out[offs[q]:offs[q + 1]], source=q, tag=77))
-    for q, a in parts.items():
-        if len(a) and q != comm.rank:
-            reqs.append(comm.Isend(np.ascontiguousarray(a, dtype=np.float64), dest=q, tag=77))
-    if comm.rank in parts and got[comm.rank]:
-        out[offs[comm.rank]:offs[comm.rank + 1]] = parts[comm.rank]
-    for r in reqs:
-        r.Wait()
-    return out, got
+    return alltoallv_known(comm, parts, width, comm.alltoall(counts.tolist()))
 
 
 class Halo:
@@ -215,18 +200,21 @@ class Halo:
 
 
 def alltoallv_known(comm, parts: dict, width: int, counts) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`alltoallv` when the receiver already knows how many rows each rank sends (the
-    per-step refresh: no count exchange)."""
+    """:func:`alltoallv` when the receiver already knows how many rows each rank sends
+    (``counts``; the per-step refresh needs no count exchange)."""
     counts = np.asarray(counts, dtype=np.int64)
     out = np.empty((int(counts.sum()), width))
     offs = np.concatenate([[0], np.cumsum(counts)])
+    me = comm.rank
     reqs = []
     for q in range(comm.size):
-        if counts[q] and q != comm.rank:
+        if counts[q] and q != me:
             reqs.append(comm.Irecv(out[offs[q]:offs[q + 1]], source=q, tag=78))
     for q, a in parts.items():
-        if len(a) and q != comm.rank:
-            reqs.append(comm.Isend(np.ascontiguousarray(a), dest=q, tag=78))
+        if len(a) and q != me:
+            reqs.append(comm.Isend(np.ascontiguousarray(a, dtype=np.float64), dest=q, tag=78))
+    if counts[me]:
+        out[offs[me]:offs[me + 1]] = parts[me]
     for r in reqs:
         r.Wait()
     return out, counts
