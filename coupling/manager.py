@@ -829,13 +829,13 @@ class CouplingManager:
         return {k: a[order] for k, a in out.items()}
 
     def particles_near(self, lo, hi):
-        """(x, radius) of every rank's live particles whose centres lie within a diameter of
-        the box [lo, hi], ordered by id, the same on every rank (what an inserter must not
-        overlap; collective)."""
+        """(x, radius) of every rank's live particles that may reach into the box [lo, hi]
+        (centres within the largest radius of it), ordered by id, the same on every rank (what
+        an inserter, :meth:`dem.insertion.Inserter.reach`, must not overlap; collective)."""
         ps = self.dem.particles
         n = ps.n
         x, r = ps.x[:n], ps.radius[:n]
-        reach = 2.0 * self.comm.allreduce(float(r.max(initial=0.0)), op=dx.MPI.MAX)
+        reach = self.comm.allreduce(float(r.max(initial=0.0)), op=dx.MPI.MAX)
         sel = np.flatnonzero(ps.alive[:n] & np.all((x >= np.asarray(lo) - reach)
                                                    & (x <= np.asarray(hi) + reach), axis=1))
         a = np.vstack(self.comm.allgather(np.column_stack([ps.gid[sel], x[sel], r[sel]])))

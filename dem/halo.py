@@ -78,7 +78,6 @@ class Halo:
         self.recv_counts = np.zeros(comm.size, dtype=np.int64)  # ghosts from each rank
         self.n_ghost = 0
         self.gid = np.zeros(0, dtype=np.int64)  # the ghosts' ids as of the last build
-        self.exchanges = 0
         self._flag = np.zeros(1, dtype=np.int32)
 
     def any(self, flag: bool) -> bool:
@@ -141,7 +140,6 @@ class Halo:
         data, _ = alltoallv_known(self.comm, parts, 9, self.recv_counts)
         g = len(data)
         ps.x[n:n + g], ps.v[n:n + g], ps.omega[n:n + g] = data[:, 0:3], data[:, 3:6], data[:, 6:9]
-        self.exchanges += 1
 
     def _blocks(self) -> np.ndarray:
         return np.concatenate([[0], np.cumsum(self.recv_counts)])

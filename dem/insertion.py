@@ -134,13 +134,15 @@ class Inserter:
                 + np.outer(r * np.sin(phi), self._t2) + np.outer(travelled, self._n))
 
     def reach(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi) of a box that holds every point the next ``insert(.., dt)`` may place a
-        centre at (existing particles farther than a diameter from it cannot be in the way)."""
+        """(lo, hi) of a box that holds every new sphere of the next ``insert(.., dt)``: the
+        centres it may place, widened by its largest radius (an existing particle whose centre
+        is farther from it than its own radius cannot be in the way)."""
         reg = self.region
+        a = 0.5 * self.size.largest
         if isinstance(reg, Box):
-            return np.asarray(reg.lower, float), np.asarray(reg.upper, float)
+            return np.asarray(reg.lower, float) - a, np.asarray(reg.upper, float) + a
         c = np.asarray(reg.centre, float)
-        h = reg.radius + abs(float(self.velocity @ self._n)) * dt
+        h = reg.radius + abs(float(self.velocity @ self._n)) * dt + a
         return c - h, c + h
 
     def insert(self, particles, dt: float, existing=None) -> int:

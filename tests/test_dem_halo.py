@@ -71,7 +71,6 @@ def test_a_split_heap_moves_as_the_whole_one_does():
     split = _gathered(s, comm)
 
     assert split.shape == whole.shape and np.array_equal(split[:, 0], whole[:, 0])
-    moved = np.abs(whole[:, 1:4] - np.vstack([X, ])[whole[:, 0].astype(int)]).max()
     moved = np.abs(whole[:, 1:4] - X[whole[:, 0].astype(int)]).max()
     assert moved > 10 * R  # the heap fell and packed: contact-rich motion
     # the ranks sum a particle's forces in another order than one rank does, and the heap's
