@@ -105,7 +105,9 @@ class Locator:
         if dofs.shape[1] != 4:
             raise CouplingError("mesh: CFD-DEM coupling needs tetrahedra")
         self.X0 = np.ascontiguousarray(X[dofs[:, 0]])
-        V = X[dofs].reshape(-1, 3)  # box of the owned cells (empty box on a rank without any)
+        C = X[dofs]
+        self.cell_boxes = np.concatenate([C.min(axis=1), C.max(axis=1)], axis=1)  # (lo, hi)
+        V = C.reshape(-1, 3)  # box of the owned cells (empty box on a rank without any)
         self.box = ((V.min(axis=0), V.max(axis=0)) if len(V)
                     else (np.full(3, np.inf), np.full(3, -np.inf)))
         E = X[dofs[:, 1:]] - self.X0[:, None, :]  # rows: edges from vertex 0

@@ -499,7 +499,7 @@ class CouplingManager:
         self.fields.update()
         u, gp, cu, accel, eps, inside, ke, um = self._sample(cells)
         n = ps.n
-        prepaid = self._prepaid(um, inside, n) if self.implicit else None
+        prepaid = self._prepaid(um, n) if self.implicit else None
         u_prime = None
         if self.walk is not None and n:  # the eddy each particle is in, on top of the mean flow
             # Stokes, of the real particle a parcel stands for: l² below the parcel's own
@@ -525,6 +525,8 @@ class CouplingManager:
             out = ~inside
             beta[out] = added[out] = 0.0
             Fh[out] = Th[out] = to_fluid[out] = 0.0
+            if prepaid is not None:  # one that left the mesh still takes the drag the last
+                Fh[out] = to_fluid[out] = prepaid[out]  # solve gave its cells for it
             self.outside += int(np.count_nonzero(out & ps.alive[:n]
                                                  & (ps.gid[:n] < self._gid_stepped)))
         basset = self._basset(u, inside, dt_f) if self.basset is not None and n else None
@@ -610,7 +612,9 @@ class CouplingManager:
             # solve paid in advance
             rest = f_p - prepaid if self.implicit else f_p
             rest_sum = self._allsum(rest[alive].sum(axis=0))
-            payload = np.column_stack([rest, c])  # rows go with particles that change rank
+            # rows go with particles that change rank; the last cell for one that leaves
+            self._cell_by_gid = grown(self._cell_by_gid, ps.next_gid, -1)
+            payload = np.column_stack([rest, c, self._cell_by_gid[ps.gid[:m]]])
         t35 = time.perf_counter()
         T.forces += t35 - t3
         cells, payload = self._locate(payload)
@@ -624,10 +628,14 @@ class CouplingManager:
                 self._void_fraction(cells)
             t5 = time.perf_counter()
             T.void_fraction += t5 - t4
-            rest, c = payload[:, :3], payload[:, 3]
-            self.vf.update_source(self._with_ghosts(rest))
+            rest, c, last = payload[:, :3], payload[:, 3], payload[:, 4].astype(np.int64)
+            # a particle now wholly outside the mesh gives the drag of its step to the cell it
+            # left (on the rank that still holds it: no other rank found it)
+            out = (cells < 0) & ~self.vf.points_in_mesh(m)
+            gone = np.flatnonzero(out & (last >= 0))
+            self.vf.update_source(self._with_ghosts(rest), carry=(gone, last[gone]))
             if self.implicit:  # the last solve paid `prepaid`; the rest went explicitly
-                c = self._implicit_share(c, cells, dt_f)
+                c = self._implicit_share(np.where(out, 0.0, c), cells, dt_f)
                 self._c_by_gid[ps.gid[:m]] = c
                 v = ps.v[:m]  # a ghost's own copy holds a half-step velocity: its owner's
                 self.vf.update_drag(self._with_ghosts(c), self._with_ghosts(v))
@@ -661,13 +669,15 @@ class CouplingManager:
         beta_b = np.where(inside, K * 4.0 / (3.0 * math.sqrt(dt_f)), 0.0)
         return self.basset.held(self.steps, gid, beta_b), 2.0 * beta_b
 
-    def _prepaid(self, u, inside, n) -> np.ndarray:
+    def _prepaid(self, u, n) -> np.ndarray:
         """c (u - v) per particle (n, 3): the drag the last solve's implicit term c (v - u) has
         already given the fluid for the coming step (c of that solve, u as sampled now, v the
         velocities it saw); records how far the particles' sum is from the assembled term."""
         ps = self.dem.particles
         self._c_by_gid = grown(self._c_by_gid, ps.next_gid, 0.0)
-        c = np.where(inside, self._c_by_gid[ps.gid[:n]], 0.0)  # inserted ones: 0
+        # inserted ones: 0; one that has left the mesh since: what its cells paid, at the
+        # velocity they saw (u is then the cell mean of its last rows)
+        c = self._c_by_gid[ps.gid[:n]]
         prepaid = c[:, None] * (u - ps.v[:n])
         self._prepay_residual = self._paid + self._allsum(prepaid.sum(axis=0))
         return prepaid
@@ -870,6 +880,10 @@ class CouplingManager:
                 "ranks": self.comm.size,
                 "handed_over_to_another_rank": 0 if own is None else self.total(own.handed_over),
                 "searched_on_every_rank": 0 if own is None else own.lost_searched,
+                # ghost copies a rank held per particle it owned, over the DEM's list builds
+                "ghosts_per_particle": (0.0 if own is None else
+                                        self.total(own.halo.built[0])
+                                        / max(self.total(own.halo.built[1]), 1)),
                 "dispersion": self.config.dispersion,
                 "coarse_graining": self.config.coarse_graining,
                 "dispersion_eddies": 0 if self.walk is None else self.total(self.walk.eddies),

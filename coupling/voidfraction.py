@@ -89,6 +89,7 @@ class VoidFraction:
         self.alpha.x.array[:] = 1.0
         self.rows = self.cells = np.zeros(0, dtype=np.int64)
         self.weights = np.zeros(0)
+        self._count = None  # sample points found per row (over every rank)
         self.lam = np.zeros((0, 4))  # linear deposit: barycentric coordinates per row
         self.lam_dofs = np.zeros((0, 4), dtype=np.int64)  # ... and the P1 dofs they go to
         self._int_forms = None
@@ -100,6 +101,7 @@ class VoidFraction:
         ranks (:mod:`dem.halo`): this rank's particles, then the ``halo``'s ghosts (copies of
         the other ranks' particles near this one, ``cells`` -1), whose sample points may fall in
         this rank's cells (collective)."""
+        self._count = None
         if self.method != "sample-points":
             rows = np.flatnonzero(cells >= 0)
             self.rows, self.cells, self.weights = rows, cells[rows], np.ones(len(rows))
@@ -135,6 +137,7 @@ class VoidFraction:
             # (a point on a face between ranks counts on both: the weights still sum to one)
             mine = count[:own] + halo.reverse(count[own:], own)
             count = np.concatenate([mine, halo.forward(mine)])
+        self._count = count
         rows, cl = prow[hit], pc[hit]
         # combine the points of one particle in one cell
         key = rows * (self.loc.n_owned + 1) + cl
@@ -175,8 +178,32 @@ class VoidFraction:
         a[low] = self.alpha_min
         self.alpha.x.scatter_forward()
 
-    def update_source(self, force) -> None:
-        """S = -Σ w F_p / V_c per owned cell, from the per-particle force ``force`` (n, 3)."""
+    def points_in_mesh(self, n: int) -> np.ndarray:
+        """Whether each of the first n rows had sample points in some rank's cells at the last
+        ``distribute`` (all False but with sample points)."""
+        if self._count is None:
+            return np.zeros(n, dtype=np.bool_)
+        return self._count[:n] > 0
+
+    def update_source(self, force, carry=None) -> None:
+        """S = -Σ w F_p / V_c per owned cell, from the per-particle force ``force`` (n, 3).
+        ``carry`` = (rows, cells): particles whose whole volume left the mesh in the step
+        give their force to the cell they left (the fluid gets all the particles lost)."""
+        if carry is None or len(carry[0]) == 0:
+            return self._update_source(force)
+        saved = self.rows, self.cells, self.weights, self.lam, self.lam_dofs
+        r, c = (np.asarray(a, dtype=np.int64) for a in carry)
+        self.rows, self.cells = np.concatenate([self.rows, r]), np.concatenate([self.cells, c])
+        self.weights = np.concatenate([self.weights, np.ones(len(r))])
+        if self.linear:  # at the cell's centre
+            self.lam = np.concatenate([self.lam, np.full((len(r), 4), 0.25)])
+            self.lam_dofs = np.concatenate([self.lam_dofs, self._p1_dofs[c]])
+        try:
+            self._update_source(force)
+        finally:
+            self.rows, self.cells, self.weights, self.lam, self.lam_dofs = saved
+
+    def _update_source(self, force) -> None:
         S = np.zeros((self.loc.n_owned, 3))
         for k in range(3):
             S[:, k] = -np.bincount(self.cells, weights=self.weights * force[self.rows, k],

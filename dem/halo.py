@@ -8,11 +8,15 @@ the tangential history (LAMMPS' ``newton off``), so ghosts need their positions 
 refreshed every step but send nothing back.
 
 Who owns what is the caller's (the coupling hands a particle to the rank whose fluid cell holds
-its centre, :meth:`DEMSolver.migrate`).  Ghosts are chosen by boxes: a rank's box covers its
-owned particles and its ``region`` (the box of its part of the domain, so that a particle about
-to enter it is seen there first); a particle is sent to every rank whose box it is within
-R + R_max + skin of (R_max the largest radius on any rank).  With compact parts that is close to
-the contact shell; a rank whose part is a thin or bent shape gets more ghosts than it needs.
+its centre, :meth:`DEMSolver.migrate`).  Ghosts are chosen on a voxel grid common to every rank
+(edge h): a rank's *territory* is the set of voxels its ``region`` boxes touch (the boxes of its
+fluid cells, so that a particle whose sphere reaches into one of them is seen there) and the
+voxels of its owned particles; a particle goes to every rank whose territory has a voxel within
+k = ceil((R + R_max + skin) / h) voxels of its own.  Two centres closer than that reach are at
+most k voxels apart along each axis, so no contact is missed; what is sent beyond the contact
+shell is at most ~2h thick, whatever shape a rank's part has (bounding boxes of a bent part
+cover most of the domain).  The territory's region part is exchanged once; at each rebuild only
+the voxels of particles outside their owner's region go round.
 """
 
 from __future__ import annotations
@@ -57,27 +61,92 @@ def alltoallv(comm, parts: dict, width: int) -> tuple[np.ndarray, np.ndarray]:
     return alltoallv_known(comm, parts, width, comm.alltoall(counts.tolist()))
 
 
+# voxel (i, j, k) packed in one int64, 21 bits an axis; indices clipped to +-2^19 around the
+# origin (non-expansive: two points a voxel apart stay at most a voxel apart), so that adding an
+# offset of up to 2^19 voxels never carries into the next field
+_OFF, _LIM = 1 << 20, 1 << 19
+
+
+def _pack3(i) -> np.ndarray:
+    i = np.clip(i, -_LIM, _LIM).astype(np.int64) + _OFF
+    return (i[:, 0] << 42) | (i[:, 1] << 21) | i[:, 2]
+
+
+def voxels(x, h: float) -> np.ndarray:
+    """Packed voxel ids of points x (n, 3) on the grid of edge h."""
+    return _pack3(np.floor(np.asarray(x, float).reshape(-1, 3) / h))
+
+
+def box_voxels(boxes, h: float) -> np.ndarray:
+    """Sorted ids of every voxel that boxes (m, 6: lo, hi) touch."""
+    b = np.asarray(boxes, float).reshape(-1, 6)
+    if len(b) == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo = np.floor(b[:, :3] / h).astype(np.int64)
+    span = np.floor(b[:, 3:] / h).astype(np.int64) - lo + 1
+    span = np.maximum(span, 1)
+    count = span.prod(axis=1)
+    if count.sum() > 5e7:
+        raise DEMError(f"halo: the region boxes cover {int(count.sum())} voxels of edge {h:.3g} m"
+                       " (more than 5e7): the voxel edge is too small for the boxes")
+    box = np.repeat(np.arange(len(b)), count)
+    local = np.arange(len(box)) - np.repeat(np.cumsum(count) - count, count)
+    sy, sz = span[box, 1], span[box, 2]
+    ijk = lo[box] + np.column_stack([local // (sy * sz), (local // sz) % sy, local % sz])
+    return np.unique(_pack3(ijk))
+
+
+def dilate(ids, k: int) -> np.ndarray:
+    """Sorted ids of the voxels within k voxels (along each axis) of the voxels ``ids``."""
+    if len(ids) == 0:
+        return np.zeros(0, dtype=np.int64)
+    d = np.arange(-k, k + 1, dtype=np.int64)
+    off = ((d[:, None, None] << 42) + (d[None, :, None] << 21) + d[None, None, :]).ravel()
+    return np.unique((np.asarray(ids, np.int64)[:, None] + off[None, :]).ravel())
+
+
+def member(sorted_ids, ids) -> np.ndarray:
+    """Whether each of ``ids`` is in the sorted array ``sorted_ids``."""
+    if len(sorted_ids) == 0:
+        return np.zeros(len(ids), dtype=np.bool_)
+    i = np.minimum(np.searchsorted(sorted_ids, ids), len(sorted_ids) - 1)
+    return sorted_ids[i] == ids
+
+
 class Halo:
     """The ghost layer of one rank.
 
     Args:
         comm: the communicator the particles are split over (mpi4py).
-        region: (lo, hi) corners of the box of this rank's part of the domain, or None (then
-            only its particles make its box).
+        region: boxes of this rank's part of the domain ((m, 6) lo, hi corners, or one (lo, hi)
+            pair), or None (then only its particles make its territory).
+        voxel: the voxel edge h (the same on every rank); None: the contact reach at the first
+            build (R_max + R_max + skin).  About the fluid cells' size suits cell boxes.
     """
 
-    def __init__(self, comm, region=None):
+    def __init__(self, comm, region=None, voxel: float | None = None):
         self.comm = comm
-        self.region = None
-        if region is not None:
-            lo, hi = (np.asarray(a, float) for a in region)
-            if lo.shape != (3,) or hi.shape != (3,):
-                raise DEMError(f"halo region = {region!r}: two corners (lo, hi), 3 numbers each")
-            self.region = (lo, hi)
+        if region is None:
+            boxes = np.zeros((0, 6))
+        elif len(region) == 2 and np.shape(region[0]) == (3,):
+            boxes = np.concatenate([np.asarray(region[0], float), np.asarray(region[1], float)])
+        else:
+            boxes = np.asarray(region, float)
+        if boxes.size % 6:
+            raise DEMError(f"halo region: boxes of 6 numbers (lo, hi) each, got shape "
+                           f"{np.shape(region)}")
+        self.boxes = boxes.reshape(-1, 6)
+        self.boxes = self.boxes[np.all(np.isfinite(self.boxes), axis=1)]
+        if voxel is not None and not voxel > 0:
+            raise DEMError(f"halo voxel = {voxel!r}: must be > 0 (m)")
+        self.voxel = None if voxel is None else float(voxel)
+        self._region = None  # sorted voxel ids of each rank's region (from the first build)
+        self._dilated: dict = {}  # (rank, k) -> those dilated by k voxels
         self.send: dict[int, np.ndarray] = {}  # rank -> owned rows it holds as ghosts
         self.recv_counts = np.zeros(comm.size, dtype=np.int64)  # ghosts from each rank
         self.n_ghost = 0
         self.gid = np.zeros(0, dtype=np.int64)  # the ghosts' ids as of the last build
+        self.built = np.zeros(2, dtype=np.int64)  # ghosts and owned rows, summed over builds
         self._flag = np.zeros(1, dtype=np.int32)
 
     def any(self, flag: bool) -> bool:
@@ -92,29 +161,35 @@ class Halo:
         from mpi4py import MPI
         return float(self.comm.allreduce(float(value), op=MPI.MAX))
 
-    def _box(self, x) -> np.ndarray:
-        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-        if len(x):
-            lo, hi = x.min(axis=0), x.max(axis=0)
-        if self.region is not None:
-            lo, hi = np.minimum(lo, self.region[0]), np.maximum(hi, self.region[1])
-        return np.concatenate([lo, hi])
+    def _near_region(self, q: int, k: int) -> np.ndarray:
+        key = (q, k)
+        if key not in self._dilated:
+            self._dilated[key] = dilate(self._region[q], k)
+        return self._dilated[key]
 
     def build(self, ps, n: int, reach: float) -> int:
-        """Fetch the ghosts for owned rows ``[0, n)``: every other rank's particles within
-        R + ``reach`` of this rank's box (``reach`` = R_max + skin, the same on every rank);
-        they are written to rows ``[n, n + n_ghost)``.  Returns n_ghost (collective)."""
+        """Fetch the ghosts for owned rows ``[0, n)``: every other rank's particles that may
+        come within R + ``reach`` of one of this rank's particles or of its region before the
+        next rebuild (``reach`` = R_max + skin, the same on every rank); they are written to
+        rows ``[n, n + n_ghost)``.  Returns n_ghost (collective)."""
         comm = self.comm
         x, r = ps.x[:n], ps.radius[:n]
-        boxes = np.array(comm.allgather(self._box(x)))
+        if self.voxel is None:
+            self.voxel = self.max(reach + (r.max() if n else 0.0))
+        h = self.voxel
+        if self._region is None:  # once: every rank's region voxels
+            self._region = comm.allgather(box_voxels(self.boxes, h))
+        vox = voxels(x, h)
+        # particles outside their own region: the rest of this rank's territory
+        outside = np.unique(vox[~member(self._region[comm.rank], vox)])
+        transit = comm.allgather(outside)
+        k = int(np.ceil((reach + (r.max() if n else 0.0)) / h * (1 + 1e-12)))
         parts = {}
         self.send = {}
         for q in range(comm.size):
-            if q == comm.rank or not np.all(np.isfinite(boxes[q])):
+            if q == comm.rank:
                 continue
-            m = r + reach
-            near = np.all((x + m[:, None] >= boxes[q, :3]) & (x - m[:, None] <= boxes[q, 3:]),
-                          axis=1)
+            near = member(self._near_region(q, k), vox) | member(dilate(transit[q], k), vox)
             rows = np.flatnonzero(near)
             self.send[q] = rows
             parts[q] = pack(ps, rows, GHOST_FIELDS)
@@ -126,6 +201,7 @@ class Halo:
         ps.alive[n:n + g] = True
         self.n_ghost = g
         self.gid = ps.gid[n:n + g].copy()
+        self.built += (g, n)
         return g
 
     def refresh(self, ps, n: int) -> None:
@@ -183,7 +259,9 @@ class Halo:
         rows = (np.concatenate([self.send[q] for q in sorted(self.send)])
                 if self.send else np.zeros(0, dtype=np.int64))
         return {"halo_send_sizes": sizes, "halo_send_rows": rows.astype(np.int64),
-                "halo_recv": self.recv_counts.copy(), "halo_gid": self.gid.copy()}
+                "halo_recv": self.recv_counts.copy(), "halo_gid": self.gid.copy(),
+                "halo_voxel": np.array(np.nan if self.voxel is None else self.voxel),
+                "halo_built": self.built.copy()}
 
     def restore(self, d: dict) -> None:
         if len(d["halo_send_sizes"]) != self.comm.size:
@@ -195,6 +273,10 @@ class Halo:
         self.recv_counts = d["halo_recv"].copy()
         self.gid = d["halo_gid"].copy()
         self.n_ghost = len(self.gid)
+        self.built = np.array(d.get("halo_built", np.zeros(2)), dtype=np.int64)
+        h = float(d.get("halo_voxel", np.nan))  # the grid the saved ghosts were chosen on
+        if np.isfinite(h) and h != self.voxel:
+            self.voxel, self._region, self._dilated = h, None, {}
 
 
 def alltoallv_known(comm, parts: dict, width: int, counts) -> tuple[np.ndarray, np.ndarray]:

@@ -661,16 +661,20 @@ def test_implicit_drag_takes_ten_times_the_explicit_limit(comm):
 def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0, extra=()):
     """1331 SiC spheres of 100 µm (9 % solids) moving at 0.3 m/s (± 0.1) through oil
     of 0.05 Pa s at rest, drag alone, no gravity: m/β = 4e-5 s, so each fluid step of 1e-4 s
-    (2.5 relaxation times) nearly stops them.  Returns the momentum the fluid was given over
-    the run (its sources, integrated) and what the particles lost (Σ m Δv)."""
+    (2.5 relaxation times) nearly stops them; one more leaves the mesh through a side wall.
+    Returns the momentum the fluid was given over the run (its sources, integrated) and what
+    the particles lost (Σ m Δv)."""
     W, H, n_side, d = 0.002, 0.006, 11, 1e-4
     tm = generators.load("closed-box", comm, lx=W, ly=W, lz=H, level=0)
     rng = np.random.default_rng(3)
     c = W / n_side * (np.arange(n_side) + 0.5)
     X = np.stack(np.meshgrid(c, c, 0.002 + c), -1).reshape(-1, 3)
     X += rng.uniform(-1, 1, X.shape) * 0.45 * (W / n_side - d)
-    ps = ParticleSet(len(X))
     v0 = np.array([0.3, 0.0, 0.0]) + rng.normal(0, 0.1, X.shape)
+    # and one that leaves through a side wall (no DEM walls) in the first step, with the drag
+    # the implicit term had given its cells
+    X, v0 = np.vstack([X, [W - 4e-5, 1e-3, 4.1e-3]]), np.vstack([v0, [2.0, 0.0, 0.0]])
+    ps = ParticleSet(len(X))
     ps.add(X, radius=d / 2, density=3200.0, v=v0)
     mt = MaterialTable([Material("p", density=3200.0, poisson=0.25, youngs=1e6)],
                        {("p", "p"): Interaction(0.5)})
@@ -696,7 +700,10 @@ def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0, extra=())
     assert np.all(ps.view("alive"))
     # under MPI each rank holds the particles in its cells now
     p1 = comm.allreduce((ps.view("mass")[:, None] * ps.view("v")).sum(axis=0), op=dx.MPI.SUM)
-    vmax = comm.allreduce(float(np.abs(ps.view("v")).max(initial=0.0)), op=dx.MPI.MAX)
+    x = ps.view("x")
+    left = x[:, 0] > W
+    assert comm.allreduce(int(np.count_nonzero(left))) >= 1  # (its wake takes others along)
+    vmax = comm.allreduce(float(np.abs(ps.view("v")[~left]).max(initial=0.0)), op=dx.MPI.MAX)
     return fluid, p0 - p1, max(balance), vmax, cm.max_relaxation
 
 

@@ -111,3 +111,30 @@ def test_a_split_heap_restarts_bitwise_from_each_ranks_state():
     assert np.array_equal(_gathered(a, comm), _gathered(b, comm))
     # the saved pairs in sliding contact (carried over the hand-over to the next list)
     assert comm.allreduce(len(saved["carried_keys"])) > 100
+
+
+def test_voxel_reach_covers_every_pair_and_box_voxels_only_touch_the_box():
+    """The ghost criterion's geometry: two centres within d of each other along each axis are
+    within ceil(d / h) voxels (so no contact is missed), and a box's voxel set holds the voxel
+    of every point in it and no voxel clear of it."""
+    from dem.halo import box_voxels, dilate, member, voxels
+    rng = np.random.default_rng(7)
+    h = 0.37
+    for d in (0.1, 0.37, 0.5, 1.2):
+        a = rng.uniform(-5, 5, (4000, 3))
+        b = a + rng.uniform(-d, d, a.shape)
+        k = int(np.ceil(d / h * (1 + 1e-12)))
+        va, vb = voxels(a, h), voxels(b, h)
+        assert all(member(dilate(va[i:i + 1], k), vb[i:i + 1])[0] for i in range(len(a)))
+    box = np.array([[-1.0, 0.2, 3.0, 0.5, 1.9, 3.1], [2.0, 2.0, 2.0, 2.1, 2.1, 2.1]])
+    ids = box_voxels(box, h)
+    inside = np.vstack([rng.uniform(bx[:3], bx[3:], (2000, 3)) for bx in box])
+    assert member(ids, voxels(inside, h)).all()
+    corner = np.floor(box[:, :3] / h)
+    span = np.floor(box[:, 3:] / h) - corner + 1
+    assert len(ids) == int(span.prod(axis=1).sum())  # the two boxes share no voxel
+    # a ghost outside the dilated set is farther than h from the box along some axis
+    far = rng.uniform(-4, 6, (20000, 3))
+    out = ~member(dilate(ids, 1), voxels(far, h))
+    gap = np.maximum(box[None, :, :3] - far[:, None], far[:, None] - box[None, :, 3:]).max(axis=2)
+    assert np.all(gap[out].min(axis=1) > 0) and np.all(gap[~out].min(axis=1) <= 2 * h)
