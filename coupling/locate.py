@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit, prange
 from scipy import sparse
 
+from dem.halo import box_voxels, voxels
 from fem_fluid import _dolfinx as dx
 
 from .errors import CouplingError
@@ -107,6 +108,16 @@ class Locator:
         self.X0 = np.ascontiguousarray(X[dofs[:, 0]])
         C = X[dofs]
         self.cell_boxes = np.concatenate([C.min(axis=1), C.max(axis=1)], axis=1)  # (lo, hi)
+        # voxels of the cells' mean box volume (about as many as cells, however graded the
+        # mesh; the same edge on every rank): a point whose voxel no owned cell's box touches
+        # is in none of them, and one whose voxel is touched starts from such a cell
+        b = self.cell_boxes
+        comm = msh.comm
+        vol = comm.allreduce(float(np.prod(b[:, 3:] - b[:, :3], axis=1).sum()))
+        self.voxel = (vol / max(comm.allreduce(len(b)), 1)) ** (1 / 3)
+        pad = 1e-8 * self.voxel  # the barycentric tolerance's points just outside a face
+        self._vox, self._vox_cell = box_voxels(
+            np.concatenate([b[:, :3] - pad, b[:, 3:] + pad], axis=1), self.voxel, which=True)
         V = C.reshape(-1, 3)  # box of the owned cells (empty box on a rank without any)
         self.box = ((V.min(axis=0), V.max(axis=0)) if len(V)
                     else (np.full(3, np.inf), np.full(3, -np.inf)))
@@ -152,21 +163,41 @@ class Locator:
         lam = np.einsum("nab,nb->na", self.Jinv[cells], x - self.X0[cells])
         return np.column_stack([1.0 - lam.sum(axis=1), lam])
 
+    def hint(self, x: np.ndarray) -> np.ndarray:
+        """An owned cell whose box touches the voxel of each point, -1 where none does (the
+        point is then in none of this rank's cells)."""
+        if len(self._vox) == 0:
+            return np.full(len(x), -1, dtype=np.int64)
+        v = voxels(x, self.voxel)
+        i = np.minimum(np.searchsorted(self._vox, v), len(self._vox) - 1)
+        return np.where(self._vox[i] == v, self._vox_cell[i], -1)
+
     def search(self, x: np.ndarray) -> np.ndarray:
-        """Owned cell of each point by tree search (-1: not in this rank's cells)."""
+        """Owned cell of each point by tree search (-1: not in this rank's cells); points in
+        a voxel no owned cell touches are not searched."""
         found = np.full(len(x), -1, dtype=np.int64)
-        if len(x) == 0:
+        sel = np.flatnonzero(self.hint(x) >= 0) if len(x) else np.zeros(0, dtype=np.int64)
+        if len(sel) == 0:
             return found
-        pts = np.ascontiguousarray(x, dtype=np.float64)
+        pts = np.ascontiguousarray(x[sel], dtype=np.float64)
         cand = dx.compute_collisions_points(self.tree, pts)  # bounding boxes only
+        out = np.full(len(sel), -1, dtype=np.int64)
         _best(pts, np.asarray(cand.offsets, dtype=np.int64), np.asarray(cand.array, dtype=np.int64),
-              self.X0, self.Jinv, TOL, found)
-        self.searches += len(x)
+              self.X0, self.Jinv, TOL, out)
+        found[sel] = out
+        self.searches += len(sel)
         return found
 
     def update(self, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
-        """Cells of x: kept where the point is still inside, or found in a cell next to it;
-        searched for in this rank's tree elsewhere (-1: not in this rank's cells)."""
+        """Cells of x: kept where the point is still inside, or found in a cell next to it (a
+        point without a last cell starts from its voxel's cell); searched for in this rank's
+        tree elsewhere (-1: not in this rank's cells)."""
+        cells = np.asarray(cells, dtype=np.int64)
+        warm = cells >= 0
+        cold = np.flatnonzero(~warm)
+        if len(cold):
+            cells = cells.copy()
+            cells[cold] = self.hint(x[cold])
         keep = self.inside(x, cells)
         out = np.where(keep, cells, -1)
         moved = np.flatnonzero(~keep & (cells >= 0))
@@ -176,7 +207,7 @@ class Locator:
                     *self._adj, self.X0, self.Jinv, TOL, near)
             out[moved] = near
             keep = out >= 0
-            self.neighbour_hits += int(np.count_nonzero(near >= 0))
+            self.neighbour_hits += int(np.count_nonzero((near >= 0) & warm[moved]))
         redo = np.flatnonzero(~keep)
         out[redo] = self.search(x[redo])
         return out

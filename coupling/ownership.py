@@ -33,11 +33,8 @@ class Ownership:
     def __init__(self, comm, loc, dem):
         self.comm, self.loc, self.dem = comm, loc, dem
         self.seen_gid = 0  # particles with smaller ids have an owner
-        if dem.halo is None:  # ghosts on voxels of the cells' mean box volume: about as
-            b = loc.cell_boxes  # many voxels as cells, however graded the mesh
-            vol = comm.allreduce(float(np.prod(b[:, 3:] - b[:, :3], axis=1).sum()))
-            h = (vol / max(comm.allreduce(len(b)), 1)) ** (1 / 3)
-            dem.halo = Halo(comm, region=b, voxel=h)
+        if dem.halo is None:  # ghosts on the locator's voxels (about the cells' size)
+            dem.halo = Halo(comm, region=loc.cell_boxes, voxel=loc.voxel)
         else:  # a DEM already split (by an earlier manager on this mesh) has owners for all
             self.seen_gid = int(comm.allreduce(int(dem.particles.next_gid), op=dx.MPI.MAX))
         self.halo = dem.halo

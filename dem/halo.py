@@ -77,11 +77,13 @@ def voxels(x, h: float) -> np.ndarray:
     return _pack3(np.floor(np.asarray(x, float).reshape(-1, 3) / h))
 
 
-def box_voxels(boxes, h: float) -> np.ndarray:
-    """Sorted ids of every voxel that boxes (m, 6: lo, hi) touch."""
+def box_voxels(boxes, h: float, which: bool = False):
+    """Sorted ids of every voxel that boxes (m, 6: lo, hi) touch; with ``which``, also the
+    first box that touches each."""
     b = np.asarray(boxes, float).reshape(-1, 6)
     if len(b) == 0:
-        return np.zeros(0, dtype=np.int64)
+        none = np.zeros(0, dtype=np.int64)
+        return (none, none) if which else none
     lo = np.floor(b[:, :3] / h).astype(np.int64)
     span = np.floor(b[:, 3:] / h).astype(np.int64) - lo + 1
     span = np.maximum(span, 1)
@@ -93,7 +95,10 @@ def box_voxels(boxes, h: float) -> np.ndarray:
     local = np.arange(len(box)) - np.repeat(np.cumsum(count) - count, count)
     sy, sz = span[box, 1], span[box, 2]
     ijk = lo[box] + np.column_stack([local // (sy * sz), (local // sz) % sy, local % sz])
-    return np.unique(_pack3(ijk))
+    if not which:
+        return np.unique(_pack3(ijk))
+    ids, first = np.unique(_pack3(ijk), return_index=True)
+    return ids, box[first]
 
 
 def dilate(ids, k: int) -> np.ndarray:
