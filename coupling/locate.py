@@ -107,17 +107,16 @@ class Locator:
             raise CouplingError("mesh: CFD-DEM coupling needs tetrahedra")
         self.X0 = np.ascontiguousarray(X[dofs[:, 0]])
         C = X[dofs]
-        self.cell_boxes = np.concatenate([C.min(axis=1), C.max(axis=1)], axis=1)  # (lo, hi)
+        b = np.concatenate([C.min(axis=1), C.max(axis=1)], axis=1)  # (lo, hi)
         # voxels of the cells' mean box volume (about as many as cells, however graded the
         # mesh; the same edge on every rank): a point whose voxel no owned cell's box touches
         # is in none of them, and one whose voxel is touched starts from such a cell
-        b = self.cell_boxes
         comm = msh.comm
         vol = comm.allreduce(float(np.prod(b[:, 3:] - b[:, :3], axis=1).sum()))
         self.voxel = (vol / max(comm.allreduce(len(b)), 1)) ** (1 / 3)
         pad = 1e-8 * self.voxel  # the barycentric tolerance's points just outside a face
-        self._vox, self._vox_cell = box_voxels(
-            np.concatenate([b[:, :3] - pad, b[:, 3:] + pad], axis=1), self.voxel, which=True)
+        self.cell_boxes = np.concatenate([b[:, :3] - pad, b[:, 3:] + pad], axis=1)
+        self._vox, self._vox_cell = box_voxels(self.cell_boxes, self.voxel, which=True)
         V = C.reshape(-1, 3)  # box of the owned cells (empty box on a rank without any)
         self.box = ((V.min(axis=0), V.max(axis=0)) if len(V)
                     else (np.full(3, np.inf), np.full(3, -np.inf)))

@@ -220,6 +220,11 @@ class StepTimes:
         return dict(vars(self))
 
 
+def _max_over_mean(counts) -> float:
+    mean = float(np.mean(counts))
+    return float(max(counts)) / mean if mean > 0 else 1.0
+
+
 class CouplingManager:
     """Builds the fluid solver with the coupling fields and advances fluid and DEM together.
 
@@ -880,10 +885,13 @@ class CouplingManager:
                 "ranks": self.comm.size,
                 "handed_over_to_another_rank": 0 if own is None else self.total(own.handed_over),
                 "searched_on_every_rank": 0 if own is None else own.lost_searched,
-                # ghost copies a rank held per particle it owned, over the DEM's list builds
+                # ghost copies a rank held per particle it owned, over the DEM's list builds,
+                # and the most loaded rank's particles over the mean (the DEM waits for it)
                 "ghosts_per_particle": (0.0 if own is None else
                                         self.total(own.halo.built[0])
                                         / max(self.total(own.halo.built[1]), 1)),
+                "dem_rank_load_max_over_mean": 1.0 if own is None else _max_over_mean(
+                    self.comm.allgather(int(own.halo.built[1]))),
                 "dispersion": self.config.dispersion,
                 "coarse_graining": self.config.coarse_graining,
                 "dispersion_eddies": 0 if self.walk is None else self.total(self.walk.eddies),

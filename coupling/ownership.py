@@ -9,11 +9,9 @@ its tree, :class:`coupling.locate.Locator`), and hands over the ones that left:
   each rank searches them, the lowest rank that finds one keeps it, one no rank finds (upstream
   of its inlet, in a wall) goes to rank 0, which holds it as outside the mesh (no fluid forces)
   until a rank finds it;
-* a particle its owner no longer finds is looked for on every rank: the lost rows are
-  all-gathered and tree-searched, and the lowest rank that finds one takes it over.  What is
-  gathered is the particles that crossed a rank boundary or are outside the mesh in this step,
-  O(the partition's surface), not every particle; a first step, which an exchange with the
-  neighbouring ranks only would replace.  One no rank finds stays where it is (outside).
+* a particle its owner no longer finds is sent to the ranks whose region (the voxels their
+  cells touch, :class:`dem.halo.Halo`) holds its centre's voxel; each searches it and answers,
+  and the lowest that finds it takes it over.  One no rank finds stays where it is (outside).
 
 A particle that changes rank takes its DEM state along (:meth:`dem.DEMSolver.migrate`), the
 rows of the caller's per-gid tables (the implicit drag's c, the eddies, the Basset history), and
@@ -25,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dem.halo import Halo
+from dem.halo import Halo, alltoallv, alltoallv_known, member, voxels
 from fem_fluid import _dolfinx as dx
 
 
@@ -40,6 +38,34 @@ class Ownership:
         self.halo = dem.halo
         self.handed_over = 0  # particles that changed rank (this rank sent)
         self.lost_searched = 0  # particle-locations searched on every rank
+
+    def _search_elsewhere(self, gid, x, cell_by_gid) -> np.ndarray:
+        """The rank to hand each lost particle to: the lowest of the ranks whose region (the
+        halo's voxels of its cells) holds its centre's voxel that finds it in a cell, this rank
+        if none does.  Each candidate searches the particles sent to it and answers; a rank
+        that finds one notes its cell (used if the particle comes; collective)."""
+        comm, me, halo = self.comm, self.comm.rank, self.halo
+        v = voxels(x, halo.voxel)
+        cand = {q: np.flatnonzero(member(halo.region_voxels(q), v))
+                for q in range(comm.size) if q != me}
+        parts = {q: np.column_stack([gid[i].astype(float), x[i]]) for q, i in cand.items()}
+        got, counts = alltoallv(comm, parts, 4)
+        self.lost_searched += len(got)
+        found = self.loc.search(got[:, 1:]) if len(got) else np.zeros(0, dtype=np.int64)
+        hit = found >= 0
+        cell_by_gid[got[hit, 0].astype(np.int64)] = found[hit]
+        offs = np.concatenate([[0], np.cumsum(counts)])
+        answers = {q: hit[offs[q]:offs[q + 1]].astype(float)[:, None] for q in range(comm.size)
+                   if q != me and counts[q]}
+        sizes = [len(cand.get(q, ())) for q in range(comm.size)]
+        back, _ = alltoallv_known(comm, answers, 1, sizes)
+        dest = np.full(len(x), me, dtype=np.int64)
+        boffs = np.concatenate([[0], np.cumsum(sizes)])
+        for q in range(comm.size - 1, -1, -1):  # from the highest rank: the lowest one wins
+            if q != me and sizes[q]:
+                yes = back[boffs[q]:boffs[q + 1], 0] > 0.5
+                dest[cand[q][yes]] = q
+        return dest
 
     def locate(self, cell_by_gid: np.ndarray, tables=(), payload=None):
         """Owned cell of every row after the hand-over (-1: outside the mesh), and the payload
@@ -64,17 +90,8 @@ class Ownership:
             cells[fresh] = np.where(owner == me, found, -1)
         self.seen_gid = int(ps.next_gid)
         lost = np.flatnonzero(~new & alive & (cells < 0))
-        mine_lost = np.column_stack([gid[lost].astype(float), ps.x[lost]])
-        every = np.vstack(comm.allgather(mine_lost))
-        if len(every):
-            self.lost_searched += len(every)
-            found = loc.search(every[:, 1:])
-            owner = loc.first_finder(found)
-            takes = np.flatnonzero(owner == me)
-            cell_by_gid[every[takes, 0].astype(np.int64)] = found[takes]
-            offs = np.cumsum([0] + comm.allgather(len(lost)))
-            theirs = owner[offs[me]:offs[me + 1]]
-            dest[lost] = np.where(theirs < comm.size, theirs, me)
+        if self.halo.any(len(lost) > 0):
+            dest[lost] = self._search_elsewhere(gid[lost], ps.x[lost], cell_by_gid)
         cell_by_gid[gid] = np.where(dest == me, cells, cell_by_gid[gid])
         if not self.halo.any(np.any(dest != me)):
             return cells, payload
@@ -86,7 +103,7 @@ class Ownership:
         extra = np.hstack([np.zeros((n, 0))] + cols)
         self.handed_over += int(np.count_nonzero((dest != me) & (dest >= 0)))
         extra = self.dem.migrate(dest, extra)
-        order = self.dem._ensure_list()  # the ghosts of the new split, for this step's α_f and S
+        order = self.dem.ensure_list()  # the ghosts of the new split, for this step's α_f and S
         if order is not None:
             extra = extra[order]
         ps = self.dem.particles

@@ -166,6 +166,15 @@ class Halo:
         from mpi4py import MPI
         return float(self.comm.allreduce(float(value), op=MPI.MAX))
 
+    def region_voxels(self, q: int) -> np.ndarray:
+        """Sorted voxel ids of rank q's region (collective on the first call: every rank's
+        are gathered once)."""
+        if self._region is None:
+            if self.voxel is None:
+                raise DEMError("halo: region voxels before the first build (voxel edge unset)")
+            self._region = self.comm.allgather(box_voxels(self.boxes, self.voxel))
+        return self._region[q]
+
     def _near_region(self, q: int, k: int) -> np.ndarray:
         key = (q, k)
         if key not in self._dilated:
@@ -182,11 +191,9 @@ class Halo:
         if self.voxel is None:
             self.voxel = self.max(reach + (r.max() if n else 0.0))
         h = self.voxel
-        if self._region is None:  # once: every rank's region voxels
-            self._region = comm.allgather(box_voxels(self.boxes, h))
         vox = voxels(x, h)
         # particles outside their own region: the rest of this rank's territory
-        outside = np.unique(vox[~member(self._region[comm.rank], vox)])
+        outside = np.unique(vox[~member(self.region_voxels(comm.rank), vox)])
         transit = comm.allgather(outside)
         k = int(np.ceil((reach + (r.max() if n else 0.0)) / h * (1 + 1e-12)))
         parts = {}

@@ -342,7 +342,7 @@ class DEMSolver:
             for a, name in zip(ext, ("force", "torque", "beta", "u", "added_mass")):
                 if len(a) != n:
                     raise DEMError(f"external.{name}: {len(a)} rows for {n} particles")
-        order = self._ensure_list()
+        order = self.ensure_list()
         if has_ext and order is not None:  # rows were re-sorted: the fluid forces follow
             ext = tuple(a[order] for a in ext)
         elif not has_ext:
@@ -380,9 +380,10 @@ class DEMSolver:
         self.step_count += n_steps
         self._forces_current = True
 
-    def _ensure_list(self) -> np.ndarray | None:
-        """Rebuild the neighbour list if particles were added since it was built; returns the
-        row permutation of the rebuild (None if there was none)."""
+    def ensure_list(self) -> np.ndarray | None:
+        """Rebuild the neighbour list (and the ghosts) if particles were added or handed over
+        since it was built; returns the row permutation of the rebuild (None if there was
+        none; collective with a halo)."""
         need = (self.bounds is None or self._n_list != self.particles.n
                 or self.hist.shape[0] != len(self.nbr) or self._carried is not None)
         if self.halo is not None:
@@ -433,7 +434,7 @@ class DEMSolver:
         rank: kept; -1: dropped, another rank keeps its copy).  A migrant takes its forces, its
         wall contacts and its pair histories along, and its row of the caller's ``payload``
         ((n, k) floats); the neighbour list (and the ghosts) is rebuilt at the next
-        ``advance`` (or ``_ensure_list``).  Returns the payload of the new rows (kept rows in
+        ``advance`` (or ``ensure_list``).  Returns the payload of the new rows (kept rows in
         their order, then the arrivals), or None (collective)."""
         from .halo import GHOST_FIELDS, alltoallv, pack, unpack
         halo = self.halo
@@ -607,7 +608,7 @@ class DEMSolver:
 
     def elastic_energy(self) -> float:
         """Normal (Hertz) elastic energy stored in the contacts with particles and planes."""
-        self._ensure_list()
+        self.ensure_list()
         ps = self.particles
         return float(_elastic_energy(ps.x, ps.radius, ps.material, self._n_list, self.start,
                                      self.nbr, self.materials.pairs, self.P, self.Pi, self.C,
