@@ -636,11 +636,11 @@ class CouplingManager:
             rest, c, last = payload[:, :3], payload[:, 3], payload[:, 4].astype(np.int64)
             # a particle now wholly outside the mesh gives the drag of its step to the cell it
             # left (on the rank that still holds it: no other rank found it)
-            out = (cells < 0) & ~self.vf.points_in_mesh(m)
-            gone = np.flatnonzero(out & (last >= 0))
+            away = (cells < 0) & ~self.vf.points_in_mesh(m)
+            gone = np.flatnonzero(away & (last >= 0))
             self.vf.update_source(self._with_ghosts(rest), carry=(gone, last[gone]))
             if self.implicit:  # the last solve paid `prepaid`; the rest went explicitly
-                c = self._implicit_share(np.where(out, 0.0, c), cells, dt_f)
+                c = self._implicit_share(np.where(away, 0.0, c), cells, dt_f)
                 self._c_by_gid[ps.gid[:m]] = c
                 v = ps.v[:m]  # a ghost's own copy holds a half-step velocity: its owner's
                 self.vf.update_drag(self._with_ghosts(c), self._with_ghosts(v))
@@ -884,7 +884,8 @@ class CouplingManager:
                 "relocated_to_a_neighbour_cell": self.total(self.loc.neighbour_hits),
                 "ranks": self.comm.size,
                 "handed_over_to_another_rank": 0 if own is None else self.total(own.handed_over),
-                "searched_on_every_rank": 0 if own is None else own.lost_searched,
+                # lost particles sent to another rank to be searched there
+                "searched_on_other_ranks": 0 if own is None else self.total(own.lost_searched),
                 # ghost copies a rank held per particle it owned, over the DEM's list builds,
                 # and the most loaded rank's particles over the mean (the DEM waits for it)
                 "ghosts_per_particle": (0.0 if own is None else

@@ -37,7 +37,7 @@ class Ownership:
             self.seen_gid = int(comm.allreduce(int(dem.particles.next_gid), op=dx.MPI.MAX))
         self.halo = dem.halo
         self.handed_over = 0  # particles that changed rank (this rank sent)
-        self.lost_searched = 0  # particle-locations searched on every rank
+        self.lost_searched = 0  # lost particles this rank searched for another
 
     def _search_elsewhere(self, gid, x, cell_by_gid) -> np.ndarray:
         """The rank to hand each lost particle to: the lowest of the ranks whose region (the
