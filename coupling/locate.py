@@ -194,9 +194,11 @@ class Locator:
         cells = np.asarray(cells, dtype=np.int64)
         warm = cells >= 0
         cold = np.flatnonzero(~warm)
+        nowhere = np.zeros(len(x), dtype=np.bool_)  # in no voxel of this rank's cells: final
         if len(cold):
             cells = cells.copy()
             cells[cold] = self.hint(x[cold])
+            nowhere[cold] = cells[cold] < 0
         keep = self.inside(x, cells)
         out = np.where(keep, cells, -1)
         moved = np.flatnonzero(~keep & (cells >= 0))
@@ -207,7 +209,7 @@ class Locator:
             out[moved] = near
             keep = out >= 0
             self.neighbour_hits += int(np.count_nonzero((near >= 0) & warm[moved]))
-        redo = np.flatnonzero(~keep)
+        redo = np.flatnonzero(~keep & ~nowhere)
         out[redo] = self.search(x[redo])
         return out
 
