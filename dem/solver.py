@@ -7,6 +7,7 @@ the impact-record buffer, and between calls (insertion, output, coupling).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -42,6 +43,25 @@ class External:
     u: np.ndarray
     added_mass: np.ndarray | None = None
     v_sum: np.ndarray | None = None
+
+
+def _on_own_threads(method):
+    """Run ``method`` with numba's thread count set to the solver's ``threads``.  A parallel
+    kernel otherwise launches on every thread of numba's pool, and OpenMP workers spin after
+    each launch: two ranks on two cores with ``threads=1`` each had four busy threads, and a
+    2-rank DEM test took 9 min under MPICH instead of 20 s."""
+    @functools.wraps(method)
+    def run(self, *args, **kwargs):
+        before = numba.get_num_threads()
+        want = min(self.threads, numba.config.NUMBA_NUM_THREADS)
+        if want == before:
+            return method(self, *args, **kwargs)
+        numba.set_num_threads(want)
+        try:
+            return method(self, *args, **kwargs)
+        finally:
+            numba.set_num_threads(before)
+    return run
 
 
 @njit(cache=True)
@@ -324,6 +344,7 @@ class DEMSolver:
             self.records = grown
 
     # --- stepping -----------------------------------------------------------------------------------
+    @_on_own_threads
     def advance(self, n_steps: int, dt: float, external: External | None = None,
                 force: bool = False) -> None:
         """Advance ``n_steps`` steps of ``dt``; ``external`` fluid forces are held constant."""
@@ -380,6 +401,7 @@ class DEMSolver:
         self.step_count += n_steps
         self._forces_current = True
 
+    @_on_own_threads
     def ensure_list(self) -> np.ndarray | None:
         """Rebuild the neighbour list (and the ghosts) if particles were added or handed over
         since it was built; returns the row permutation of the rebuild (None if there was
@@ -429,6 +451,7 @@ class DEMSolver:
 
     _CARRIED = ("F", "T", "wfeat", "whist", "winfo")  # per-particle state a migrant takes along
 
+    @_on_own_threads
     def migrate(self, dest: np.ndarray, payload: np.ndarray | None = None):
         """Hand owned rows over: ``dest[i]`` is the rank that owns row i from now on (this
         rank: kept; -1: dropped, another rank keeps its copy).  A migrant takes its forces, its
@@ -555,6 +578,7 @@ class DEMSolver:
         return np.concatenate([self.materials.pairs.ravel(), self.P.ravel(), self.C.ravel(),
                                self.geom[4].ravel(), self.gravity, [self.rolling, self.threads]])
 
+    @_on_own_threads
     def restore(self, d: dict) -> None:
         """Load a :meth:`state` into this solver (same materials, walls, gravity, model and
         thread count, which are checked)."""
