@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, prange
 from scipy import sparse
 
-from dem.halo import box_voxels, voxels
+from dem.halo import box_voxels, lookup, voxels
 from fem_fluid import _dolfinx as dx
 
 from .errors import CouplingError
@@ -167,9 +167,8 @@ class Locator:
         point is then in none of this rank's cells)."""
         if len(self._vox) == 0:
             return np.full(len(x), -1, dtype=np.int64)
-        v = voxels(x, self.voxel)
-        i = np.minimum(np.searchsorted(self._vox, v), len(self._vox) - 1)
-        return np.where(self._vox[i] == v, self._vox_cell[i], -1)
+        i, hit = lookup(self._vox, voxels(x, self.voxel))
+        return np.where(hit, self._vox_cell[i], -1)
 
     def search(self, x: np.ndarray) -> np.ndarray:
         """Owned cell of each point by tree search (-1: not in this rank's cells); points in

@@ -110,12 +110,18 @@ def dilate(ids, k: int) -> np.ndarray:
     return np.unique((np.asarray(ids, np.int64)[:, None] + off[None, :]).ravel())
 
 
+def lookup(sorted_ids, ids) -> tuple[np.ndarray, np.ndarray]:
+    """(index, hit): where each of ``ids`` is in the sorted array ``sorted_ids``, and whether it
+    is there at all (index is meaningless where hit is False)."""
+    if len(sorted_ids) == 0:
+        return np.zeros(len(ids), dtype=np.int64), np.zeros(len(ids), dtype=np.bool_)
+    i = np.minimum(np.searchsorted(sorted_ids, ids), len(sorted_ids) - 1)
+    return i, sorted_ids[i] == ids
+
+
 def member(sorted_ids, ids) -> np.ndarray:
     """Whether each of ``ids`` is in the sorted array ``sorted_ids``."""
-    if len(sorted_ids) == 0:
-        return np.zeros(len(ids), dtype=np.bool_)
-    i = np.minimum(np.searchsorted(sorted_ids, ids), len(sorted_ids) - 1)
-    return sorted_ids[i] == ids
+    return lookup(sorted_ids, ids)[1]
 
 
 class Halo:
@@ -178,7 +184,7 @@ class Halo:
     def _near_region(self, q: int, k: int) -> np.ndarray:
         key = (q, k)
         if key not in self._dilated:
-            self._dilated[key] = dilate(self._region[q], k)
+            self._dilated[key] = dilate(self.region_voxels(q), k)
         return self._dilated[key]
 
     def build(self, ps, n: int, reach: float) -> int:
@@ -187,15 +193,16 @@ class Halo:
         next rebuild (``reach`` = R_max + skin, the same on every rank); they are written to
         rows ``[n, n + n_ghost)``.  Returns n_ghost (collective)."""
         comm = self.comm
-        x, r = ps.x[:n], ps.radius[:n]
+        x = ps.x[:n]
+        rmax = float(ps.radius[:n].max()) if n else 0.0
         if self.voxel is None:
-            self.voxel = self.max(reach + (r.max() if n else 0.0))
+            self.voxel = self.max(reach + rmax)
         h = self.voxel
         vox = voxels(x, h)
         # particles outside their own region: the rest of this rank's territory
         outside = np.unique(vox[~member(self.region_voxels(comm.rank), vox)])
         transit = comm.allgather(outside)
-        k = int(np.ceil((reach + (r.max() if n else 0.0)) / h * (1 + 1e-12)))
+        k = int(np.ceil((reach + rmax) / h * (1 + 1e-12)))  # this rank's largest sphere
         parts = {}
         self.send = {}
         for q in range(comm.size):
