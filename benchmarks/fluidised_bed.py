@@ -47,7 +47,7 @@ from scipy.optimize import brentq  # noqa: E402
 
 from benchmarks._common import pyplot, write_csv  # noqa: E402
 from coupling.forces import di_felice  # noqa: E402
-from coupling.manager import EXCHANGES  # noqa: E402
+from coupling.manager import DRAG_VOIDAGE, EXCHANGES  # noqa: E402
 from coupling.postprocess import bed_voidage, read_particles_vtk, slab_solid_fraction  # noqa: E402
 from coupling.run import run_scene  # noqa: E402
 from coupling.scene import load_scene  # noqa: E402
@@ -214,9 +214,22 @@ def run_fixed(fraction: float, x: np.ndarray, out: str) -> dict:
                 vz_mean_over_U=c["vz_mean"] / U, wall_s=wall)
 
 
-def run(ratio: float, u_t: float, out: str, exchange: str | None = None) -> dict:
+def run(ratio: float, u_t: float, out: str, exchange: str | None = None,
+        drag_voidage: str | None = None, element: str | None = None, lsic: bool = True,
+        smoothed: float = 0.0) -> dict:
     U = ratio * u_t
-    sc, wall = _run(_scene_text(U, exchange), out)
+    edits = []
+    if drag_voidage:
+        edits.append(("[coupling]\n", f'[coupling]\ndrag_voidage = "{drag_voidage}"\n'))
+    if element:
+        edits.append(('scheme = "bdf1"', f'scheme = "bdf1"\nelement = "{element}"'))
+    if smoothed:
+        edits.append(('void_fraction = "centred"',
+                      f'void_fraction = "smoothed"\nsmoothing_length = {smoothed}'))
+    if not lsic:
+        edits.append(("[fluid.boundaries]",
+                      "[fluid.stabilisation]\nlsic = false\n\n[fluid.boundaries]"))
+    sc, wall = _run(_scene_text(U, exchange, edits), out)
     m = measure(sc, os.path.join(out, "run"))
     rz = float(richardson_zaki(ratio, u_t))
     return dict(U_over_ut=ratio, U=U, eps=m["eps"], eps_std=m["eps_std"], eps_core=m["eps_core"],
@@ -338,28 +351,43 @@ def main(argv=None):
     ap.add_argument("--umf", action="store_true", help="fixed beds below U_mf (see above)")
     ap.add_argument("--exchange", choices=EXCHANGES,
                     help="coupling.exchange instead of the scene's (results *_<exchange>.csv)")
+    ap.add_argument("--drag-voidage", choices=DRAG_VOIDAGE,
+                    help="coupling.drag_voidage instead of the scene's (results *_<it>.csv)")
+    ap.add_argument("--element", choices=("P1-P1", "P2-P1"),
+                    help="fluid.element instead of the scene's P1-P1 (results *_<it>.csv)")
+    ap.add_argument("--no-lsic", action="store_true",
+                    help="fluid.stabilisation.lsic = false (results *_nolsic.csv)")
+    ap.add_argument("--smoothed", type=float, default=0.0, metavar="L",
+                    help="void_fraction = 'smoothed' with this smoothing length (m) instead of "
+                    "the scene's centred (results *_smoothed<L>.csv)")
+    ap.add_argument("--only", type=float, nargs="*", help="these U/u_t only")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     if args.umf:
         return main_umf(args)
     u_t = terminal_velocity()
     stem = os.path.join(args.out, "fluidised_bed" + ("_quick" if args.quick else "")
-                        + (f"_{args.exchange}" if args.exchange else ""))
+                        + (f"_{args.exchange}" if args.exchange else "")
+                        + (f"_{args.drag_voidage}" if args.drag_voidage else "")
+                        + (f"_{args.element}" if args.element else "")
+                        + ("_nolsic" if args.no_lsic else "")
+                        + (f"_smoothed{args.smoothed:g}" if args.smoothed else ""))
     if args.plot_only:
         with open(stem + ".csv") as f:
             return plot(list(csv.DictReader(f)), u_t, stem + ".png")
     rows = []
-    for ratio in ((0.3,) if args.quick else (0.1, 0.2, 0.3, 0.4, 0.5)):
+    for ratio in args.only or ((0.3,) if args.quick else (0.1, 0.2, 0.3, 0.4, 0.5)):
         with tempfile.TemporaryDirectory() as tmp:
-            q = run(ratio, u_t, tmp, args.exchange)
+            q = run(ratio, u_t, tmp, args.exchange, args.drag_voidage, args.element,
+                    not args.no_lsic, args.smoothed)
         rows.append(q)
         print(f"U/u_t {ratio:.2f}: ε {q['eps']:.3f} ± {q['eps_std']:.3f} "
               f"(core {q['eps_core']:.3f}; "
               f"Richardson-Zaki {q['eps_rz']:.3f}, {100 * q['eps_error']:+.1f} %; drag law "
               f"{q['eps_drag_law']:.3f}), Δp/W {q['dp_over_weight']:.3f}, {q['wall_s']:.0f} s",
               flush=True)
-    os.makedirs(args.out, exist_ok=True)
-    write_csv(stem + ".csv", rows)
+        os.makedirs(args.out, exist_ok=True)
+        write_csv(stem + ".csv", rows)  # after each run: a late crash keeps the earlier ones
     plot([{k: str(v) for k, v in q.items()} for q in rows], u_t, stem + ".png")
 
 

@@ -56,6 +56,7 @@ from benchmarks.fluidised_bed import (AREA, SCENE, drag_law_equilibrium,  # noqa
                                       richardson_zaki, terminal_velocity)
 from coupling.coupled_run import build_dem  # noqa: E402
 from coupling.forces.kernel import evaluate  # noqa: E402
+from coupling.kernel_voidage import KernelVoidage  # noqa: E402
 from coupling.manager import continuity_gain  # noqa: E402
 from coupling.postprocess import bed_voidage, slab_volumes  # noqa: E402
 from coupling.scene import load_scene  # noqa: E402
@@ -66,8 +67,10 @@ RESULTS = os.path.join(HERE, "results")
 TOP = 0.03     # the column's height (mesh lz)
 BIN = 5e-4     # profile bins (m)
 SAMPLE = 5     # fluid steps between samples of the bed height and profile (10 ms)
-VARIANTS = {"cells": 10.0 / 3 * 1e-3, "split": 1e-3, "bed": None}
+VARIANTS = {"cells": 10.0 / 3 * 1e-3, "split": 1e-3, "bed": None, "kernel": 10.0 / 3 * 1e-3}
+KERNEL = 2e-3  # --kernel: the radius of the particle-scale voidage's kernel (variant kernel)
 BED_BOTTOM = "floor"  # --bed-bottom
+KERNEL_VOIDAGE = False
 RUNS = ["cells:0.1", "cells:0.5", "split:0.1", "split:0.5", "bed:0.1", "bed:0.5", "cells:0.3"]
 
 
@@ -119,6 +122,11 @@ def fluid_1d(ps, U, floor, h, split, alpha_min):
     a_p = np.bincount(rows, w * alpha[slabs], n)
     u = np.zeros((n, 3))
     u[:, 2] = np.bincount(rows, w * U / alpha[slabs], n)
+    if KERNEL_VOIDAGE:  # the drag's own voidage and the superficial flux over it
+        side = AREA ** 0.5
+        planes = [(1, 0, 0, 0), (1, 0, 0, side), (0, 1, 0, 0), (0, 1, 0, side), (0, 0, 1, floor)]
+        a_p = np.maximum(KernelVoidage(dx.MPI.COMM_SELF, planes, KERNEL)(ps.x[:n], vp), alpha_min)
+        u[:, 2] = U / a_p
     return a_p, u, (edges, vol, alpha, rows, slabs, w)
 
 
@@ -136,6 +144,8 @@ def run(variant: str, ratio: float, u_t: float, end: float, exchange: str | None
         ps = dem.particles
         ps.x[: ps.n] = random_packing(ps.n, float(ps.radius[0]), floor, sc.mesh.params["lx"])
     U, h, split = ratio * u_t, VARIANTS[variant], variant == "split"
+    global KERNEL_VOIDAGE
+    KERNEL_VOIDAGE = variant == "kernel"
     dt_f = fl.dt
     limit = dem.rayleigh_fraction * dem.rayleigh_time()  # as CouplingManager.sub_steps
     N = cfg.sub_steps or max(1, math.ceil(dt_f / limit * (1 + 1e-12)))
@@ -243,9 +253,11 @@ def main(argv=None):
                     help="the scene's lattice, or its spheres at random (solid fraction 0.3)")
     ap.add_argument("--bed-bottom", choices=("floor", "lowest"), default="floor",
                     help="variant bed: its slab from the distributor or from the lowest sphere")
+    ap.add_argument("--kernel", type=float, default=2e-3, help="variant kernel: its radius (m)")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
-    global BED_BOTTOM
+    global BED_BOTTOM, KERNEL
+    KERNEL = args.kernel
     BED_BOTTOM = args.bed_bottom
     u_t = terminal_velocity()
     stem = os.path.join(args.out, "fluidised_bed_1d"

@@ -34,6 +34,7 @@ from .fields import FluidFields
 from .forces.basset import BassetHistory
 from .forces.basset import coefficient as basset_coefficient
 from .forces.kernel import evaluate
+from .kernel_voidage import KernelVoidage, wall_planes
 from .locate import Locator
 from .ownership import Ownership
 from .voidfraction import DEPOSITS, METHODS, VoidFraction
@@ -41,6 +42,7 @@ from .voidfraction import DEPOSITS, METHODS, VoidFraction
 MODES = ("one-way", "two-way", "four-way")
 DISPERSION = ("none", "random-walk")
 PARTICLE_VELOCITY = ("point", "cell-mean")
+DRAG_VOIDAGE = ("cell", "kernel")
 
 
 def _req(ok, key, value, allowed):
@@ -137,7 +139,12 @@ class CouplingConfig:
     are the parcels' own with the real material (Bierwisch et al. 2009: Hertz with unchanged
     material parameters keeps the energy density).  ``basset_steps``: how many fluid steps
     of slip the Basset force keeps (with ``basset`` in the forces); the older history is a sum
-    of exponentials (:mod:`coupling.forces.basset`; memory 24 (M + 29) bytes per particle)."""
+    of exponentials (:mod:`coupling.forces.basset`; memory 24 (M + 29) bytes per particle).
+    ``drag_voidage`` (two- and four-way): the voidage the forces see, ``cell`` (α_f of the
+    particle's cell, or as the void-fraction method gives it at the centre) or ``kernel`` (the
+    other particles' volume within ``kernel_radius``, default 0: four times the largest
+    particle diameter, with the cell's superficial flux over it as the fluid velocity;
+    :mod:`coupling.kernel_voidage`: a bed's surface no longer caught at a cell face)."""
 
     mode: str = "two-way"
     forces: tuple = ("drag:di-felice", "pressure-gradient")
@@ -160,6 +167,8 @@ class CouplingConfig:
     particle_velocity: str = "point"
     implicit_threshold: float = 0.0
     basset_steps: int = 10
+    drag_voidage: str = "cell"
+    kernel_radius: float = 0.0
 
     def __post_init__(self):
         _req(self.mode in MODES, "mode", self.mode, f"one of {list(MODES)}")
@@ -183,6 +192,12 @@ class CouplingConfig:
              "must be >= 0 (0: all of the drag implicit)")
         _req(self.particle_velocity in PARTICLE_VELOCITY, "particle_velocity",
              self.particle_velocity, f"one of {list(PARTICLE_VELOCITY)}")
+        _req(self.drag_voidage in DRAG_VOIDAGE, "drag_voidage", self.drag_voidage,
+             f"one of {list(DRAG_VOIDAGE)}")
+        _req(self.kernel_radius >= 0, "kernel_radius", self.kernel_radius,
+             "must be >= 0 (m; 0: four times the largest particle diameter)")
+        _req(self.drag_voidage == "cell" or self.mode != "one-way", "drag_voidage",
+             self.drag_voidage, "'cell' in one-way coupling (the fluid has no void fraction)")
         _req(self.basset_steps >= 1, "basset_steps", self.basset_steps,
              "must be >= 1 (fluid steps of slip kept before the Basset force's exponential tail)")
         _req(self.coarse_graining >= 1, "coarse_graining", self.coarse_graining,
@@ -298,6 +313,11 @@ class CouplingManager:
         self.basset = BassetHistory(config.basset_steps) if self.flags[F_.BASSET] else None
         self._cell_by_gid = np.full(0, -1, dtype=np.int64)
         self._c_by_gid = np.zeros(0)  # implicit drag: each particle's c of the last solve
+        self.kernel = None  # drag_voidage = "kernel"
+        self._r_by_gid = np.ones(0)  # ... each particle's velocity scale α_cell/ε of its step
+        if config.drag_voidage == "kernel":
+            self.kernel = KernelVoidage(self.comm, wall_planes(dem.walls, self.comm),
+                                        config.kernel_radius or np.inf)
         self._paid = np.zeros(3)  # ... and what that solve's implicit drag gave the fluid
         self._prepay_residual = np.zeros(3)
         self._n_located = -1
@@ -339,6 +359,9 @@ class CouplingManager:
         if self.implicit:
             self._c_by_gid = grown(self._c_by_gid, n, 0.0)
             out.append(self._c_by_gid)
+            if self.kernel is not None:
+                self._r_by_gid = grown(self._r_by_gid, n, 1.0)
+                out.append(self._r_by_gid)
         if self.walk is not None:
             out += self.walk.tables(n)
         if self.basset is not None:
@@ -505,6 +528,14 @@ class CouplingManager:
         u, gp, cu, accel, eps, inside, ke, um = self._sample(cells)
         n = ps.n
         prepaid = self._prepaid(um, n) if self.implicit else None
+        if self.kernel is not None:  # the drag's own voidage, and the flux over it as velocity
+            eps_cell = eps
+            eps = np.where(inside, self._kernel_voidage(n), 1.0)
+            scale = eps_cell / eps
+            u = u * scale[:, None]
+            if self.implicit:
+                self._r_by_gid = grown(self._r_by_gid, ps.next_gid, 1.0)
+                self._r_by_gid[ps.gid[:n]] = scale
         u_prime = None
         if self.walk is not None and n:  # the eddy each particle is in, on top of the mean flow
             # Stokes, of the real particle a parcel stands for: l² below the parcel's own
@@ -643,6 +674,9 @@ class CouplingManager:
                 c = self._implicit_share(np.where(away, 0.0, c), cells, dt_f)
                 self._c_by_gid[ps.gid[:m]] = c
                 v = ps.v[:m]  # a ghost's own copy holds a half-step velocity: its owner's
+                if self.kernel is not None:  # c (v - r u) = c r (v/r - u), r = α_cell/ε
+                    r = self._r_by_gid[ps.gid[:m]]
+                    c, v = c * r, v / r[:, None]
                 self.vf.update_drag(self._with_ghosts(c), self._with_ghosts(v))
                 self.last_source_integral = (self.vf.source_integral() + rest_sum
                                              - self.last_force_sum + self._prepay_residual)
@@ -674,6 +708,19 @@ class CouplingManager:
         beta_b = np.where(inside, K * 4.0 / (3.0 * math.sqrt(dt_f)), 0.0)
         return self.basset.held(self.steps, gid, beta_b), 2.0 * beta_b
 
+    def _kernel_voidage(self, n) -> np.ndarray:
+        """ε of the owned rows from :class:`KernelVoidage` (collective), at least alpha_min;
+        the kernel's radius set at the first call if the scene left it to the particles."""
+        ps = self.dem.particles
+        if not np.isfinite(self.kernel.L):
+            d = 2 * self.comm.allreduce(float(ps.radius[:n].max(initial=0.0)), op=dx.MPI.MAX)
+            if d > 0:
+                self.kernel = KernelVoidage(self.comm, self.kernel.planes, 4 * d)
+        if not np.isfinite(self.kernel.L):
+            return np.ones(n)
+        eps = self.kernel(ps.x[:n], 4.0 / 3.0 * np.pi * ps.radius[:n] ** 3)
+        return np.maximum(eps, self.config.alpha_min)
+
     def _prepaid(self, u, n) -> np.ndarray:
         """c (u - v) per particle (n, 3): the drag the last solve's implicit term c (v - u) has
         already given the fluid for the coming step (c of that solve, u as sampled now, v the
@@ -683,6 +730,9 @@ class CouplingManager:
         # inserted ones: 0; one that has left the mesh since: what its cells paid, at the
         # velocity they saw (u is then the cell mean of its last rows)
         c = self._c_by_gid[ps.gid[:n]]
+        if self.kernel is not None:  # that solve's c r (v/r - u): the particle saw r u
+            self._r_by_gid = grown(self._r_by_gid, ps.next_gid, 1.0)
+            u = u * self._r_by_gid[ps.gid[:n]][:, None]
         prepaid = c[:, None] * (u - ps.v[:n])
         self._prepay_residual = self._paid + self._allsum(prepaid.sum(axis=0))
         return prepaid
@@ -781,6 +831,8 @@ class CouplingManager:
             d.update(self.walk.state())
         if self.implicit:
             d.update(drag_c_by_gid=self._c_by_gid.copy(), drag_paid=self._paid.copy())
+            if self.kernel is not None:
+                d.update(drag_r_by_gid=self._r_by_gid.copy())
         if self.basset is not None:
             d.update(self.basset.state())
         return d
@@ -807,6 +859,8 @@ class CouplingManager:
             self.walk.restore(d)
         if self.implicit and "drag_c_by_gid" in d:
             self._c_by_gid, self._paid = d["drag_c_by_gid"].copy(), d["drag_paid"].copy()
+            if self.kernel is not None and "drag_r_by_gid" in d:
+                self._r_by_gid = d["drag_r_by_gid"].copy()
         if self.basset is not None and "basset_w" in d:
             self.basset.restore(d)
         self._located = True

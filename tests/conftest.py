@@ -13,8 +13,9 @@ from coupling.run import share_cores
 sys.path.insert(0, os.path.dirname(__file__))  # tests/exact.py
 
 
-# under mpirun the ranks share the cores' numba threads, as a run does: a test's own DEMSolver
-# (numba's default, a thread per core) on each of two ranks: the 0.11 leg (MPICH) took 1,571 s, 213 s shared
+# under mpirun the ranks share the cores' numba threads, as a run does: with a test's own
+# DEMSolver on numba's default (a thread per core) on each of two ranks the 0.11 leg (MPICH)
+# took 1,571 s, 213 s shared
 share_cores(dx.MPI.COMM_WORLD)
 
 

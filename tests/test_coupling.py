@@ -78,6 +78,10 @@ def test_scene_errors_name_the_key():
         CouplingConfig(forces=("drag:di-felice", "drag:rong"))
     with pytest.raises(CouplingError, match=r"dispersion = 'brownian'"):
         CouplingConfig(dispersion="brownian")
+    with pytest.raises(CouplingError, match=r"drag_voidage = 'kernel'.*one-way"):
+        CouplingConfig(mode="one-way", drag_voidage="kernel")
+    with pytest.raises(CouplingError, match=r"kernel_radius = -0.001"):
+        CouplingConfig(drag_voidage="kernel", kernel_radius=-1e-3)
 
 
 def test_a_random_walk_needs_a_turbulence_model(comm):
@@ -658,7 +662,7 @@ def test_implicit_drag_takes_ten_times_the_explicit_limit(comm):
         assert balance < 1e-10
 
 
-def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0, extra=()):
+def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0, extra=(), voidage="cell"):
     """1331 SiC spheres of 100 µm (9 % solids) moving at 0.3 m/s (± 0.1) through oil
     of 0.05 Pa s at rest, drag alone, no gravity: m/β = 4e-5 s, so each fluid step of 1e-4 s
     (2.5 relaxation times) nearly stops them; one more leaves the mesh through a side wall.
@@ -685,7 +689,7 @@ def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0, extra=())
     cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params, bnd, dem,
                          CouplingConfig(mode="two-way", forces=("drag:di-felice",) + extra,
                                         drag=drag, void_fraction="sample-points",
-                                        implicit_threshold=threshold))
+                                        implicit_threshold=threshold, drag_voidage=voidage))
     p0 = (ps.view("mass")[:, None] * ps.view("v")).sum(axis=0)
     fluid = np.zeros(3)
     balance = []
@@ -708,11 +712,11 @@ def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0, extra=())
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("drag, threshold, extra", [
-    ("implicit", 0.0, ()), ("implicit", 0.05, ()), ("explicit", 0.0, ()),
-    ("implicit", 0.0, ("basset", "virtual-mass"))])
+@pytest.mark.parametrize("drag, threshold, extra, voidage", [
+    ("implicit", 0.0, (), "cell"), ("implicit", 0.05, (), "cell"), ("explicit", 0.0, (), "cell"),
+    ("implicit", 0.0, ("basset", "virtual-mass"), "cell"), ("implicit", 0.0, (), "kernel")])
 def test_stiff_particles_give_the_fluid_exactly_the_momentum_they_lose(comm, drag, threshold,
-                                                                        extra):
+                                                                        extra, voidage):
     """Far beyond the particles' relaxation (dt_f = 2.5 m/β): what the fluid is given over
     the run equals what the particles lose, to round-off, on 1 and 2 ranks; the particles
     come to the fluid's velocity (stable).  The explicit source passes the default relaxation
@@ -722,9 +726,11 @@ def test_stiff_particles_give_the_fluid_exactly_the_momentum_they_lose(comm, dra
     The earlier schemes gave the fluid the drag at the
     particles' velocity at the step's end, nearly the fluid's: 6.6 % of that momentum with the
     implicit drag (β (v - u) with the fluid's new u), 7.1 % with the explicit source.  With the
-    Basset force (and the virtual mass) the fluid takes their reactions too, the same."""
+    Basset force (and the virtual mass) the fluid takes their reactions too, the same; and
+    with the particle-scale voidage (``drag_voidage = "kernel"``: the fluid's implicit term
+    then acts on the cell's flux over each particle's voidage)."""
     fluid, lost, balance, vmax, r = _stiff_cloud_exchange(comm, drag, threshold=threshold,
-                                                          extra=extra)
+                                                          extra=extra, voidage=voidage)
     if threshold:
         assert r > 2 * threshold  # the split is active
     assert np.linalg.norm(fluid - lost) < 1e-10 * np.linalg.norm(lost), (fluid, lost)
