@@ -18,6 +18,8 @@ exchange (the scene's "continuity": β x 1/α², see coupling.manager.continuity
 of its centre (the scene's "centred"); ``split``: h = 1 mm, each sphere's volume split between the
 slabs by its cap volumes (a particle sees the volume-weighted mean of its slabs); ``bed``: one
 slab over the bed (its height as benchmarks/fluidised_bed.py measures it): the homogeneous field.
+``kernel``: the cell-layer slabs for the fluid, but each particle's drag on its particle-scale
+voidage and the flux over it, U/ε_i (coupling.kernel_voidage, ``drag_voidage = "kernel"``).
 
     /usr/bin/python3 benchmarks/fluidised_bed_1d.py                 # the runs of the table
     /usr/bin/python3 benchmarks/fluidised_bed_1d.py --only cells:0.1 --end 0.2   # a check
@@ -36,6 +38,9 @@ distributor as a block of the random start's voidage 0.70 and the gap counts in 
 (--bed-bottom lowest: it floats away, ε 0.95 at 6 s).  Within a slab every particle feels the
 same force: the structure inside a slab is neutral and freezes (no fluid agitation) in what the
 start and the slab faces make of it.
+
+Found (2026-12-22): ``kernel`` (L = 2 mm) from the random start: -1.8 % at 0.1 u_t (Δp/W 0.995),
+-0.7 % at 0.3 u_t, +0.6 % at 0.5 u_t (Δp/W 0.999): the face no longer holds the top.
 """
 
 from __future__ import annotations

@@ -19,8 +19,9 @@ at ε 0.75 the kernel reads the core 0.006-0.012 too dilute, a side wall 0.015-0
 read the space behind it as fluid (method of images; for a Gaussian kernel the zero-flux walls
 of Sun & Xiao's diffusion smoothing, Int. J. Multiphase Flow 72:233, 2015, are the same);
 curved walls are refused.  The exact-1D check (benchmarks/fluidised_bed_1d.py, variant
-``kernel``) puts the scene's bed at 0.1 u_t within 1.8 % of Richardson-Zaki, where the cell
-layers trap its top at +7.6 %.  Under MPI every rank gathers all particle centres once a fluid
+``kernel``: the fluid on the FEM's cell layers, the drag on this voidage) puts the scene's bed
+within 1.8 % of Richardson-Zaki at 0.1-0.5 u_t, where the cell layers trap its top at +7.6 %
+(0.1 u_t).  Under MPI every rank gathers all particle centres once a fluid
 step (24 bytes each)."""
 
 from __future__ import annotations
