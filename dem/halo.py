@@ -72,6 +72,22 @@ def _pack3(i) -> np.ndarray:
     return (i[:, 0] << 42) | (i[:, 1] << 21) | i[:, 2]
 
 
+def _unpack3(ids) -> np.ndarray:
+    """(n, 3) voxel indices of packed ids (the inverse of :func:`_pack3` inside its clip)."""
+    ids = np.asarray(ids, np.int64)
+    m = (1 << 21) - 1
+    return np.column_stack([ids >> 42, (ids >> 21) & m, ids & m]) - _OFF
+
+
+def near_box(ids, lo, hi, k: int) -> np.ndarray:
+    """The ids among the packed voxel ids ``ids`` within k voxels (along each axis) of the
+    box of voxel indices [lo, hi]: no other can be within k of a voxel in it."""
+    if len(ids) == 0:
+        return ids
+    ijk = _unpack3(ids)
+    return ids[np.all((ijk >= lo - k) & (ijk <= hi + k), axis=1)]
+
+
 def voxels(x, h: float) -> np.ndarray:
     """Packed voxel ids of points x (n, 3) on the grid of edge h."""
     return _pack3(np.floor(np.asarray(x, float).reshape(-1, 3) / h))
@@ -203,12 +219,17 @@ class Halo:
         outside = np.unique(vox[~member(self.region_voxels(comm.rank), vox)])
         transit = comm.allgather(outside)
         k = int(np.ceil((reach + rmax) / h * (1 + 1e-12)))  # this rank's largest sphere
+        ijk = _unpack3(vox)
+        lo, hi = (ijk.min(axis=0), ijk.max(axis=0)) if n else (np.zeros(3), -np.ones(3))
         parts = {}
         self.send = {}
         for q in range(comm.size):
             if q == comm.rank:
                 continue
-            near = member(self._near_region(q, k), vox) | member(dilate(transit[q], k), vox)
+            # the other rank's particles' voxels that can be near some of ours: dilating only
+            # those (the layer at the interface, not all of a rank's particles in DEM-only use)
+            near = (member(self._near_region(q, k), vox)
+                    | member(dilate(near_box(transit[q], lo, hi, k), k), vox))
             rows = np.flatnonzero(near)
             self.send[q] = rows
             parts[q] = pack(ps, rows, GHOST_FIELDS)

@@ -138,3 +138,19 @@ def test_voxel_reach_covers_every_pair_and_box_voxels_only_touch_the_box():
     out = ~member(dilate(ids, 1), voxels(far, h))
     gap = np.maximum(box[None, :, :3] - far[:, None], far[:, None] - box[None, :, 3:]).max(axis=2)
     assert np.all(gap[out].min(axis=1) > 0) and np.all(gap[~out].min(axis=1) <= 2 * h)
+
+
+def test_dilating_only_the_voxels_near_a_box_finds_the_same_neighbours():
+    """Halo.build dilates another rank's particle voxels only where they come within k of this
+    rank's particles' voxel box: the same rows are found near them as with all of them."""
+    from dem.halo import _pack3, _unpack3, dilate, member, near_box, voxels
+    rng = np.random.default_rng(11)
+    h = 0.2
+    mine = voxels(rng.uniform([0, 0, 0], [2, 1, 1], (3000, 3)), h)
+    theirs = np.unique(voxels(rng.uniform([1.5, -0.5, 0], [4, 1.5, 1], (5000, 3)), h))
+    ijk = _unpack3(mine)
+    assert np.array_equal(_pack3(ijk), mine)
+    for k in (1, 2, 3):
+        kept = near_box(theirs, ijk.min(axis=0), ijk.max(axis=0), k)
+        assert len(kept) < 0.6 * len(theirs)  # most of theirs are farther than k
+        assert np.array_equal(member(dilate(kept, k), mine), member(dilate(theirs, k), mine))
