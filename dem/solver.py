@@ -48,8 +48,8 @@ class External:
 def _on_own_threads(method):
     """Run ``method`` with numba's thread count set to the solver's ``threads``.  A parallel
     kernel otherwise launches on every thread of numba's pool, and OpenMP workers spin after
-    each launch: two ranks on two cores with ``threads=1`` each had four busy threads, and a
-    2-rank DEM test took 9 min under MPICH instead of 20 s."""
+    each launch: two ranks on two cores with ``threads=1`` each had four busy threads, and one
+    2-rank DEM test took 9 min under MPICH (its file's three tests now 46 s, compiles included)."""
     @functools.wraps(method)
     def run(self, *args, **kwargs):
         before = numba.get_num_threads()
