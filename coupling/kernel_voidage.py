@@ -37,14 +37,14 @@ MAX_PLANES = 64  # more distinct wall planes than this: a curved wall (not corre
 def wall_planes(walls, comm=None) -> np.ndarray:
     """(k, 4): unit normal and offset (n·x = d) of each distinct plane the DEM's walls lie in
     (its planes and the planes of its triangles, gathered over the ranks)."""
+    if walls.cylinders:
+        raise CouplingError("coupling.drag_voidage = 'kernel': the DEM has cylinder walls; the "
+                            "kernel's wall correction (mirror images) is for planar walls only")
     rows = [np.append(n, np.dot(n, p)) for p, n, *_ in walls.planes]
     for V, T, *_ in walls.meshes:
         n = np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]])
         n /= np.linalg.norm(n, axis=1)[:, None]
         rows.extend(np.column_stack([n, np.einsum("ij,ij->i", n, V[T[:, 0]])]))
-    if walls.cylinders:
-        raise CouplingError("coupling.drag_voidage = 'kernel': the DEM has cylinder walls; the "
-                            "kernel's wall correction (mirror images) is for planar walls only")
     P = np.array(rows, float).reshape(-1, 4)
     if comm is not None and comm.size > 1:
         P = np.vstack(comm.allgather(P))
@@ -82,10 +82,10 @@ class KernelVoidage:
             start, X, V = 0, x, volume
         L = self.L
         pts, vol = [X], [V]
-        for nx, ny, nz, d in self.planes:  # the mirror image of each centre within L of a wall
-            s = X @ np.array([nx, ny, nz]) - d
+        for normal, d in zip(self.planes[:, :3], self.planes[:, 3]):  # the mirror image of
+            s = X @ normal - d  # each centre within L of a wall
             near = np.flatnonzero(np.abs(s) < L)
-            pts.append(X[near] - 2.0 * s[near, None] * np.array([nx, ny, nz]))
+            pts.append(X[near] - 2.0 * s[near, None] * normal)
             vol.append(V[near])
         pts, vol = np.vstack(pts), np.concatenate(vol)
         pairs = cKDTree(pts).sparse_distance_matrix(cKDTree(x), L, output_type="ndarray")

@@ -533,8 +533,7 @@ class CouplingManager:
             eps = np.where(inside, self._kernel_voidage(n), 1.0)
             scale = eps_cell / eps
             u = u * scale[:, None]
-            if self.implicit:
-                self._r_by_gid = grown(self._r_by_gid, ps.next_gid, 1.0)
+            if self.implicit:  # (_prepaid has grown the table to this step's gids)
                 self._r_by_gid[ps.gid[:n]] = scale
         u_prime = None
         if self.walk is not None and n:  # the eddy each particle is in, on top of the mean flow

@@ -15,21 +15,11 @@ PLANES = [(1, 0, 0, 0), (1, 0, 0, SIDE), (0, 1, 0, 0), (0, 1, 0, SIDE), (0, 0, 1
 
 
 def _packing(n=2400, solid=0.25, seed=3):
-    """Random sequential addition of n spheres of radius R in the box SIDE² x h at the solid
-    fraction ``solid`` (below RSA's jamming fraction 0.38)."""
-    h = n * 4 / 3 * np.pi * R**3 / (SIDE**2 * solid)
-    rng = np.random.default_rng(seed)
-    X, grid = [], {}  # cells of one diameter: a new centre is checked against 27 of them
-    while len(X) < n:
-        q = rng.uniform([R, R, R], [SIDE - R, SIDE - R, h - R])
-        c = tuple((q // (2 * R)).astype(int))
-        near = [j for a in (-1, 0, 1) for b in (-1, 0, 1) for e in (-1, 0, 1)
-                for j in grid.get((c[0] + a, c[1] + b, c[2] + e), ())]
-        if not near or ((np.array([X[j] for j in near]) - q) ** 2).sum(axis=1).min() >= 4 * R * R:
-            grid.setdefault(c, []).append(len(X))
-            X.append(q)
-    X = np.array(X)
-    return X, h
+    """n spheres of radius R in the box SIDE² x h at the solid fraction ``solid``, by the
+    fluidised-bed check's random sequential addition (benchmarks/fluidised_bed_1d.py)."""
+    from benchmarks.fluidised_bed_1d import random_packing
+    return (random_packing(n, R, 0.0, SIDE, solid=solid, seed=seed),
+            n * 4 / 3 * np.pi * R**3 / (SIDE**2 * solid))
 
 
 def _exact(X, lo, hi, rng, k=300000):
