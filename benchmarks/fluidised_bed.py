@@ -5,17 +5,19 @@ with μ = 0.01 Pa s, four-way, Di Felice drag, cells of 94 particle volumes) at 
 0.5, each run for 3 s on one rank.  Over the last second: the bed voidage from the bed height
 (the surface where 99 % of the centres lie below) against Richardson & Zaki (1954) with Rowe's
 (1987) n(Re_t) and against the drag law's own homogeneous equilibrium; the pressure drop over the
-bed (probes below the distributor and above the bed, less the hydrostatic part) against the
-bed's buoyant weight (with the error of that mean from ten blocks of 0.1 s: the pressure
-swings by several times its mean).
+bed, less the hydrostatic part, against the bed's buoyant weight (with the error of that mean
+from ten blocks of 0.1 s: the pressure swings by several times its mean): from the inlet's
+force (the momentum residual's reaction), from cross-section means and from two points below
+the distributor and above the bed; and the share of the weight the distributor carries (the
+weight less the fluid's whole force on the particles).
 
     /usr/bin/python3 benchmarks/fluidised_bed.py             # five velocities, ~15 min
     /usr/bin/python3 benchmarks/fluidised_bed.py --quick     # U / u_t = 0.3 only
     /usr/bin/python3 benchmarks/fluidised_bed.py --plot-only
     /usr/bin/python3 benchmarks/fluidised_bed.py --umf       # packed beds below U_mf, ~25 min
 
-Writes benchmarks/results/fluidised_bed.csv and .png (``--exchange held``: the classic exchange
-instead of the scene's, fluidised_bed_held.csv).
+Writes benchmarks/results/fluidised_bed.csv and .png; a variant of the scene (``--exchange``,
+``--drag-voidage``, ``--time-scale``, ...: see ``--help``) writes fluidised_bed_<variant>.csv.
 
 ``--umf``: the minimum fluidisation velocity.  A column three times as tall (11520 spheres) is
 packed without drag, then held at U = 0.25 and 0.5 x Wen & Yu's U_mf (Re_mf ~ 0.01, Darcy
@@ -121,6 +123,20 @@ ELEMENT = 'element = "P2-P1"'
 
 
 
+TIME_SCALE = "time_scale = 5.0e-4"  # the scene's PSPG time scale, and its drag's voidage
+DRAG_VOIDAGE_SCENE = 'drag_voidage = "kernel"'
+
+
+# the scene as --umf and the dense-bed tests were measured with: the cell's voidage for the drag
+# and τ_M of the step (Taylor-Hood has no τ_M; the lattice's packing is what they measure)
+CELL_VOIDAGE = ((DRAG_VOIDAGE_SCENE, 'drag_voidage = "cell"'),
+                (TIME_SCALE, 'time_scale = "step"'))
+
+
+def _toml_time_scale(value: str) -> str:
+    return f'"{value}"' if value in ("step", "none") else repr(float(value))
+
+
 def _edit(text: str, edits) -> str:
     for old, new in edits:
         if old not in text:
@@ -164,7 +180,8 @@ def _packed_scene(U: float, x: np.ndarray) -> str:
     """The fixed-bed scene: the packed centres ``x`` in place of the lattice, flow U."""
     text = _scene_text(U, "continuity", [(PROBES_SCENE, PROBES_CORE),
                                          ("end_time = 3.0", f"end_time = {FIXED_TIME}"),
-                                         ('scheme = "bdf1"', f'scheme = "bdf1"\n{ELEMENT}')])
+                                         ('scheme = "bdf1"', f'scheme = "bdf1"\n{ELEMENT}'),
+                                         *CELL_VOIDAGE])
     i, j = text.index("[[particles.lattice]]"), text.index("[coupling]")
     points = ",\n  ".join(f"[{a:.9g}, {b:.9g}, {c:.9g}]" for a, b, c in x)
     return (text[:i] + f"[[particles.points]]   # packed without drag (--umf)\ndiameter = {D}\n"
@@ -216,32 +233,46 @@ def run_fixed(fraction: float, x: np.ndarray, out: str) -> dict:
 
 def run(ratio: float, u_t: float, out: str, exchange: str | None = None,
         drag_voidage: str | None = None, element: str | None = None, lsic: bool = True,
-        smoothed: float = 0.0) -> dict:
+        smoothed: float = 0.0, dt: float = 0.0, time_scale: str | None = None) -> dict:
     U = ratio * u_t
     edits = []
+    if dt:
+        edits.append(("dt = 2.0e-3", f"dt = {dt}"))
+    if time_scale:
+        edits.append((TIME_SCALE, f"time_scale = {_toml_time_scale(time_scale)}"))
+    if not lsic:
+        edits.append(("[fluid.stabilisation]\n", "[fluid.stabilisation]\nlsic = false\n"))
     if drag_voidage:
-        edits.append(("[coupling]\n", f'[coupling]\ndrag_voidage = "{drag_voidage}"\n'))
+        edits.append((DRAG_VOIDAGE_SCENE, f'drag_voidage = "{drag_voidage}"'))
     if element:
         edits.append(('scheme = "bdf1"', f'scheme = "bdf1"\nelement = "{element}"'))
     if smoothed:
         edits.append(('void_fraction = "centred"',
                       f'void_fraction = "smoothed"\nsmoothing_length = {smoothed}'))
-    if not lsic:
-        edits.append(("[fluid.boundaries]",
-                      "[fluid.stabilisation]\nlsic = false\n\n[fluid.boundaries]"))
     sc, wall = _run(_scene_text(U, exchange, edits), out)
     m = measure(sc, os.path.join(out, "run"))
     rz = float(richardson_zaki(ratio, u_t))
     return dict(U_over_ut=ratio, U=U, eps=m["eps"], eps_std=m["eps_std"], eps_core=m["eps_core"],
                 eps_rz=rz, eps_error=m["eps"] / rz - 1, eps_drag_law=drag_law_equilibrium(U),
                 dp_over_weight=m["dp_over_weight"], dp_std_over_weight=m["dp_std_over_weight"],
-                dp_sem_over_weight=m["dp_sem_over_weight"], wall_s=wall)
+                dp_sem_over_weight=m["dp_sem_over_weight"],
+                dp_point_over_weight=m["dp_point_over_weight"],
+                dp_section_over_weight=m["dp_section_over_weight"],
+                floor_over_weight=m["floor_over_weight"], wall_s=wall)
 
 
 def measure(sc, run_dir: str, window: float = 1.0) -> dict:
     """Over the last ``window`` s of a run of the bed scene ``sc``: the bed voidage from the
     bed height (mean, std over the frames), the core voidage, and the pressure drop over the
-    bed less its hydrostatic part, over the buoyant weight (mean, std, error of the mean)."""
+    bed less its hydrostatic part, over the buoyant weight (mean, std, error of the mean): the
+    inlet's mean pressure from the fluid's force on it (``F_zmin_z``, the momentum residual's
+    reaction) less the outlet's (0), where the scene records it, otherwise the two centre
+    points'; those as ``dp_point_over_weight`` and the means over the cross-sections at their
+    heights (``dp_section``) as ``dp_section_over_weight``; and the weight the fluid does not
+    carry (floor and walls do), over the buoyant weight, from the fluid's whole force on the
+    particles (``Fp_z``).  The P1 pressure overshoots at the bed's ends (α_f jumps), by a few
+    per cent of the weight with a short τ_M: the probes read it, the inlet's reaction does
+    not (README, the fluidised bed)."""
     t_end, dt_out = sc.scene.end_time, sc.scene.output_interval
     frames = sorted(glob.glob(os.path.join(run_dir, "particles", "particles_*.vtk")))
     late = [read_particles_vtk(f) for k, f in enumerate(frames)
@@ -253,17 +284,33 @@ def measure(sc, run_dir: str, window: float = 1.0) -> dict:
     with open(os.path.join(run_dir, "history.csv")) as f:
         rows = list(csv.DictReader(f))
     t = np.array([float(r["t"]) for r in rows])
-    dp = np.array([float(r["dp"]) for r in rows])[t >= t_end - window]
-    z = [q[2] for q in sc.fluid.probes.points]
-    bed_dp = dp - RHO * G * (z[1] - z[0])
+    last = t >= t_end - window
+    pr = sc.fluid.probes
+    z = [q[2] for q in pr.points]
     weight = len(late[-1]["x"]) * _weight() / AREA
+    point = np.array([float(r["dp"]) for r in rows])[last] - RHO * G * (z[1] - z[0])
+    bed_dp = point
+    section = math.nan
+    if pr.section_difference:
+        zs = [pr.sections[i][1] for i in pr.section_difference]
+        section = float(np.array([float(r["dp_section"]) for r in rows])[last].mean()
+                        - RHO * G * (zs[1] - zs[0])) / weight
+    if "F_zmin_z" in rows[-1]:  # the outlet at p = 0, the column sc.mesh lz tall
+        H = float(sc.mesh.params["lz"])
+        bed_dp = (-np.array([float(r["F_zmin_z"]) for r in rows])[last] / AREA - RHO * G * H)
+    floor = math.nan
+    if "Fp_z" in rows[-1]:  # the weight less what the fluid carries (g along -z)
+        fz = np.array([float(r["Fp_z"]) for r in rows])[last]
+        floor = (len(late[-1]["x"]) * _weight() * RHO_P / (RHO_P - RHO) - fz.mean()) / AREA / weight
     # the pressure swings by far more than its mean (α_f steps drive it through ∂α/∂t): the
     # error of the mean from ten blocks
     blocks = np.array([b.mean() for b in np.array_split(bed_dp, 10)])
     return dict(frames=len(late), eps=float(eps.mean()), eps_std=float(eps.std()),
                 eps_core=float(core.mean()), dp_over_weight=float(bed_dp.mean() / weight),
                 dp_std_over_weight=float(bed_dp.std() / weight),
-                dp_sem_over_weight=float(blocks.std(ddof=1) / math.sqrt(len(blocks)) / weight))
+                dp_sem_over_weight=float(blocks.std(ddof=1) / math.sqrt(len(blocks)) / weight),
+                dp_point_over_weight=float(point.mean() / weight), dp_section_over_weight=section,
+                floor_over_weight=floor)
 
 
 def plot(rows, u_t: float, path: str) -> None:
@@ -281,13 +328,20 @@ def plot(rows, u_t: float, path: str) -> None:
     ax.set_ylabel("bed voidage ε")
     ax.legend(fontsize=8)
     bx.errorbar(x, [float(q["dp_over_weight"]) for q in rows],
-                yerr=[float(q.get("dp_sem_over_weight") or "nan") for q in rows], fmt="o")
+                yerr=[float(q.get("dp_sem_over_weight") or "nan") for q in rows], fmt="o",
+                label="Δp: the inlet's reaction" if rows and rows[0].get("dp_section_over_weight")
+                else "Δp: centre points")
+    if rows and rows[0].get("dp_section_over_weight"):
+        bx.plot(x, [float(q["dp_section_over_weight"]) for q in rows], "s", mfc="none",
+                label="Δp: cross-section means (z = 2, 25 mm)")
+        bx.plot(np.asarray(x) + 0.008, [1 - float(q["floor_over_weight"]) for q in rows], "x",
+                label="carried by the fluid (1 - floor share; shifted right)")
     bx.axhline(1.0, color="k", lw=0.8)
     bx.axhspan(0.98, 1.02, color="0.9", label="±2 %")
     bx.set_ylim(0.85, 1.1)
     bx.legend(fontsize=8)
     bx.set_xlabel("U / u_t")
-    bx.set_ylabel("Δp A / buoyant weight (mean over 1 s, ± its error)")
+    bx.set_ylabel("Δp A or force / buoyant weight (last 1 s, ± error of the mean)")
     fig.suptitle("Liquid-fluidised bed, 3840 spheres, four-way (last second of 3 s)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -360,7 +414,14 @@ def main(argv=None):
     ap.add_argument("--smoothed", type=float, default=0.0, metavar="L",
                     help="void_fraction = 'smoothed' with this smoothing length (m) instead of "
                     "the scene's centred (results *_smoothed<L>.csv)")
+    ap.add_argument("--dt", type=float, default=0.0,
+                    help="fluid.dt instead of the scene's 2 ms (results *_dt<it>.csv)")
+    ap.add_argument("--time-scale", metavar="T",
+                    help="fluid.stabilisation.time_scale: 'step' or T s instead of the scene's "
+                    "5e-4 (results *_ts<T>.csv)")
     ap.add_argument("--only", type=float, nargs="*", help="these U/u_t only")
+    ap.add_argument("--keep", metavar="DIR",
+                    help="keep each run (fields, particles, history.csv) in DIR/U<U/u_t>")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     if args.umf:
@@ -371,20 +432,28 @@ def main(argv=None):
                         + (f"_{args.drag_voidage}" if args.drag_voidage else "")
                         + (f"_{args.element}" if args.element else "")
                         + ("_nolsic" if args.no_lsic else "")
-                        + (f"_smoothed{args.smoothed:g}" if args.smoothed else ""))
+                        + (f"_smoothed{args.smoothed:g}" if args.smoothed else "")
+                        + (f"_dt{args.dt:g}" if args.dt else "")
+                        + (f"_ts{args.time_scale}" if args.time_scale else ""))
     if args.plot_only:
         with open(stem + ".csv") as f:
             return plot(list(csv.DictReader(f)), u_t, stem + ".png")
     rows = []
     for ratio in args.only or ((0.3,) if args.quick else (0.1, 0.2, 0.3, 0.4, 0.5)):
         with tempfile.TemporaryDirectory() as tmp:
+            if args.keep:
+                tmp = os.path.join(args.keep, f"U{ratio:g}")
+                os.makedirs(tmp, exist_ok=True)
             q = run(ratio, u_t, tmp, args.exchange, args.drag_voidage, args.element,
-                    not args.no_lsic, args.smoothed)
+                    not args.no_lsic, args.smoothed, args.dt, args.time_scale)
         rows.append(q)
         print(f"U/u_t {ratio:.2f}: ε {q['eps']:.3f} ± {q['eps_std']:.3f} "
               f"(core {q['eps_core']:.3f}; "
               f"Richardson-Zaki {q['eps_rz']:.3f}, {100 * q['eps_error']:+.1f} %; drag law "
-              f"{q['eps_drag_law']:.3f}), Δp/W {q['dp_over_weight']:.3f}, {q['wall_s']:.0f} s",
+              f"{q['eps_drag_law']:.3f}), Δp/W {q['dp_over_weight']:.3f} (centre points "
+              f"{q['dp_point_over_weight']:.3f}, sections {q['dp_section_over_weight']:.3f}), "
+              f"floor carries {q['floor_over_weight']:.3f} W, "
+              f"{q['wall_s']:.0f} s",
               flush=True)
         os.makedirs(args.out, exist_ok=True)
         write_csv(stem + ".csv", rows)  # after each run: a late crash keeps the earlier ones

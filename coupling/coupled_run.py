@@ -202,6 +202,8 @@ def _particle_columns(dem, cm) -> dict:
             "v_max": vmax,
             "removed": cm.total(dem.removed), "impacts": cm.total(dem.n_records),
             "momentum_balance": cm.momentum_balance(),
+            # the fluid's whole force on the particles over the last fluid step
+            **{f"Fp_{c}": float(f) for c, f in zip("xyz", cm.last_fluid_force)},
             "exchange_amplification": cm.last_exchange_amplification}
 
 

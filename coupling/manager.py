@@ -327,6 +327,10 @@ class CouplingManager:
         self._gid_stepped = 0  # gids from here on were inserted since the last step: a stream
         # enters during its first step from upstream of its inlet (not counted outside then)
         self.last_force_sum = np.zeros(3)
+        # the fluid's whole force on the particles over the last step (drag at their mean
+        # velocity plus every held force, the pressure gradient's too): against their weight
+        # it shows what the floor and walls carry
+        self.last_fluid_force = np.zeros(3)
         self.last_source_integral = np.zeros(3)
         self.last_relaxation = self.max_relaxation = 0.0
         self.last_exchange_amplification = 0.0  # see exchange_amplification
@@ -627,6 +631,7 @@ class CouplingManager:
                 prepaid = prepaid[old]
             if basset is not None:
                 basset = (basset[0][old], basset[1][old])
+        unsourced = Fh - to_fluid  # held forces with no source term (model A's -V∇p, buoyancy)
         if vmass:  # the virtual mass's implicit part, -m_a dv/dt over the step, on the fluid too
             to_fluid = to_fluid - added[:, None] * (ps.v[:m] - v_before) / dt_f
         if basset is not None:  # the Basset force felt over the step, for the fluid
@@ -641,6 +646,7 @@ class CouplingManager:
             f_p = to_fluid + beta[:, None] * (u_drag - v_mean)
             alive = ps.alive[:m]
             self.last_force_sum = self._allsum(f_p[alive].sum(axis=0))
+            self.last_fluid_force = self._allsum((f_p + unsourced)[alive].sum(axis=0))
             c = self._drag_coefficient(beta, beta_seen, ps.mass[:m] + added, eps, N, dt_p, dt_f,
                                        respond)
             # what the fluid is given explicitly: with the implicit drag, less what the last

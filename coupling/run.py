@@ -17,7 +17,7 @@ import numpy as np
 import fem_fluid
 from fem_fluid import _dolfinx as dx
 from fem_fluid.io import FieldOutput, write_atomic, write_json_atomic
-from fem_fluid.probe import PointProbe
+from fem_fluid.probe import PointProbe, SectionProbe
 from meshes import generators
 from meshes.load import from_msh
 
@@ -43,6 +43,12 @@ class _Recorder:
             self.scale = 2.0 / (sc.fluid.params.density * fs.reference_velocity**2 * fs.reference_area)
         pr = sc.fluid.probes
         self.probe = PointProbe(tm.mesh, pr.points) if pr and pr.points else None
+        self.sections = []
+        for i, (axis, value) in enumerate(pr.sections if pr else ()):
+            try:
+                self.sections.append(SectionProbe(tm.mesh, axis, value))
+            except ValueError as e:
+                raise SceneError(f"fluid.probes.sections[{i}]: {e}") from None
         self.rows: list[dict] = []
 
     def record(self, t: float) -> dict:
@@ -63,6 +69,18 @@ class _Recorder:
             pd = self.sc.fluid.probes.pressure_difference
             if pd:
                 row["dp"] = p[pd[0]] - p[pd[1]]
+        if self.sections:
+            p = self.solver.pressure()
+            ps = [sec(p) for sec in self.sections]
+            for i, val in enumerate(ps):
+                row[f"ps{i}"] = val
+            sd = self.sc.fluid.probes.section_difference
+            if sd:
+                row["dp_section"] = ps[sd[0]] - ps[sd[1]]
+        for tag in self.sc.fluid.probes.boundary_forces if self.sc.fluid.probes else ():
+            F = self.solver.force(tag, self.tm.facet_tags, self.tm.facet_names)
+            for i, c in enumerate("xyz"[: len(F)]):
+                row[f"F_{tag}_{c}"] = F[i]
         fluxes = self.sc.fluid.probes.fluxes if self.sc.fluid.probes else ()
         for name in fluxes:
             row[f"Q_{name}"] = self.solver.flux(name, self.tm.facet_tags, self.tm.facet_names)

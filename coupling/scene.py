@@ -127,23 +127,40 @@ class ProbesSection:
     """``[fluid.probes]``: points whose pressure and velocity magnitude are recorded
     (``p<i>``, ``U<i>``); ``pressure_difference`` names two of them (by index) whose pressure
     difference is reported; ``fluxes``: boundary tags whose outward volume flux ∫ α_f u·n dA
-    (m³/s) is recorded (``Q_<tag>``), with their sum ``Q_net`` when more than one is given."""
+    (m³/s) is recorded (``Q_<tag>``), with their sum ``Q_net`` when more than one is given.
+    ``sections``: planes normal to an axis, ``[["z", 0.002], ...]``, whose mean pressure over
+    the mesh's cross-section is recorded (``ps<i>``); ``section_difference`` names two of them
+    (``dp_section``).  A point probe reads one place: in a packed or fluidised bed the pressure
+    varies across the section by a third of the bed's weight per area, its mean does not.
+    ``boundary_forces``: boundary tags whose force from the fluid (N, the momentum residual's
+    reaction, as ``[fluid.forces]``) is recorded (``F_<tag>_<x|y|z>``): over an inlet, its mean
+    pressure consistent with the momentum the fluid holds."""
 
     points: tuple = ()
     pressure_difference: tuple = ()
     fluxes: tuple = ()
+    sections: tuple = ()
+    section_difference: tuple = ()
+    boundary_forces: tuple = ()
 
     def __post_init__(self):
         for i, p in enumerate(self.points):
             _req(isinstance(p, (list, tuple)) and len(p) in (2, 3)
                  and all(isinstance(c, (int, float)) for c in p), f"points[{i}]", p,
                  "a list of 2 or 3 coordinates")
-        if self.pressure_difference:
-            _req(len(self.pressure_difference) == 2
-                 and all(isinstance(i, int) and 0 <= i < len(self.points)
-                         for i in self.pressure_difference),
-                 "pressure_difference", list(self.pressure_difference),
-                 f"two indices into points (0..{len(self.points) - 1})")
+        _pair_of_indices("pressure_difference", self.pressure_difference, "points", self.points)
+        for i, c in enumerate(self.sections):
+            _req(isinstance(c, (list, tuple)) and len(c) == 2 and c[0] in ("x", "y", "z")
+                 and isinstance(c[1], (int, float)) and not isinstance(c[1], bool),
+                 f"sections[{i}]", c, 'an axis and a coordinate, e.g. ["z", 0.002]')
+        _pair_of_indices("section_difference", self.section_difference, "sections", self.sections)
+
+
+def _pair_of_indices(key: str, pair, into: str, items) -> None:
+    """``key``, if given, names two of ``items`` by index."""
+    if pair:
+        _req(len(pair) == 2 and all(isinstance(i, int) and 0 <= i < len(items) for i in pair),
+             key, list(pair), f"two indices into {into} (0..{len(items) - 1})")
 
 
 @dataclass(frozen=True)
@@ -537,6 +554,9 @@ def _check_fluid_tags(sc: Scene, facet_names: dict[str, int]) -> None:
     missing = sorted(set(facet_names) - set(sc.fluid.boundaries))
     if missing:
         raise SceneError(f"fluid.boundaries: no condition for mesh boundary tag(s) {missing}")
+    for name in sc.fluid.probes.boundary_forces if sc.fluid.probes else ():
+        _req(name in facet_names, "fluid.probes.boundary_forces", name,
+             f"a mesh boundary tag, one of {sorted(facet_names)}")
     if sc.fluid.forces is not None and sc.fluid.forces.boundary not in facet_names:
         raise SceneError(f"fluid.forces.boundary = {sc.fluid.forces.boundary!r}: the mesh has "
                          f"tags {sorted(facet_names)}")

@@ -46,3 +46,32 @@ class PointProbe:
         self.msh.comm.Allreduce(local, out, op=dx.MPI.SUM)
         out[self.missing] = np.nan
         return out
+
+
+class SectionProbe:
+    """The mean of a scalar Function over the mesh's cross-section by the plane ``axis`` =
+    ``value`` (a line in 2D): the midpoint rule on an ``n`` x ``n`` grid over the mesh's bounding
+    box in that plane, the points outside the mesh left out (so a section of any shape is
+    covered)."""
+
+    def __init__(self, msh, axis: str, value: float, n: int = 32):
+        k = "xyz".index(axis)
+        dim = msh.geometry.dim
+        if k >= dim:
+            raise ValueError(f"axis '{axis}': the mesh is {dim}D")
+        x = msh.geometry.x
+        comm = msh.comm
+        lo = comm.allreduce(x.min(axis=0, initial=np.inf), op=dx.MPI.MIN)
+        hi = comm.allreduce(x.max(axis=0, initial=-np.inf), op=dx.MPI.MAX)
+        if not lo[k] <= value <= hi[k]:
+            raise ValueError(f"{axis} = {value}: outside the mesh ({lo[k]:.6g} .. {hi[k]:.6g})")
+        s = (np.arange(n) + 0.5) / n
+        axes = [np.array([value]) if j == k else lo[j] + s * (hi[j] - lo[j]) if j < dim
+                else np.zeros(1) for j in range(3)]
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        self._probe = PointProbe(msh, pts[:, :dim])
+        if len(self._probe.missing) == len(pts):
+            raise ValueError(f"{axis} = {value}: the plane does not cut the mesh")
+
+    def __call__(self, f) -> float:
+        return float(np.nanmean(self._probe(f)[:, 0]))

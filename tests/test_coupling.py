@@ -84,6 +84,25 @@ def test_scene_errors_name_the_key():
         CouplingConfig(drag_voidage="kernel", kernel_radius=-1e-3)
 
 
+def test_a_section_probe_gives_the_mean_over_the_cross_section(comm):
+    """The mean of a linear pressure over a plane of the box (midpoint rule: exact), on every
+    rank; a plane beside the mesh is named."""
+    from fem_fluid.probe import SectionProbe
+
+    tm = _box(comm)
+    V = dx.functionspace(tm.mesh, dx.element("Lagrange", tm.mesh, 1))
+    p = dx.dolfinx.fem.Function(V)
+    p.interpolate(lambda x: 3.0 + 2.0 * x[0] - 5.0 * x[1] + 7.0 * x[2])
+    lo = tm.mesh.comm.allreduce(tm.mesh.geometry.x.min(axis=0), op=dx.MPI.MIN)
+    hi = tm.mesh.comm.allreduce(tm.mesh.geometry.x.max(axis=0), op=dx.MPI.MAX)
+    mid = (lo + hi) / 2
+    z = lo[2] + 0.3 * (hi[2] - lo[2])
+    assert SectionProbe(tm.mesh, "z", z)(p) == pytest.approx(3 + 2 * mid[0] - 5 * mid[1] + 7 * z,
+                                                             rel=1e-12)
+    with pytest.raises(ValueError, match="outside the mesh"):
+        SectionProbe(tm.mesh, "x", hi[0] + 1.0)
+
+
 def test_a_random_walk_needs_a_turbulence_model(comm):
     tm = _box(comm)
     dem = DEMSolver(ParticleSet(), _materials(), gravity=G, pair_contacts=False)
@@ -456,12 +475,16 @@ def test_a_light_sphere_in_a_uniformly_accelerating_liquid(comm, forces, ratio):
 
 def test_two_way_settling_sphere_in_a_large_box(comm):
     """The sphere (d = 0.25 mm) is 1/16 of a cell: its own wake (the source term) and α_f
-    change its terminal velocity by less than 1 % (measured -0.16 %)."""
+    change its terminal velocity by less than 1 % (measured -0.16 %); at it, the fluid's whole
+    force on the sphere (drag and pressure gradient, history column ``Fp_z``) is its weight."""
     d, mu = 2.5e-4, 0.01
     t, v, cm, _ = _settling(comm, "two-way", d, mu, 2e-3, 50)
     vt = _terminal_sn(d, mu)
     assert v[-1] == pytest.approx(vt, rel=0.01)
     assert cm.momentum_balance() < 1e-10
+    weight = RHO_P * np.pi / 6 * d**3 * -G[2]
+    assert cm.last_fluid_force[:2] == pytest.approx([0, 0], abs=1e-3 * weight)
+    assert cm.last_fluid_force[2] == pytest.approx(weight, rel=0.01)
 
 
 @pytest.mark.mpi
@@ -549,16 +572,13 @@ def _bed_benchmark():
 @pytest.mark.slow
 def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     """scenes/fluidised_bed.toml (3840 glass spheres of 0.5 mm in a 1 cm column, U = 0.3 u_t,
-    four-way, the continuity exchange, 3 s): over the last second the bed's voidage (from its
-    height) within 5 % of Richardson-Zaki's 0.760 (measured 0.741, -2.5 %, in the benchmark's
-    run at U = 0.3 u_t exactly) and the pressure drop over the bed, less the hydrostatic part,
-    within 2 % of its buoyant weight: the benchmark's run reads -2.1 %, this test's inlet
-    (5.084e-3 m/s, a realisation apart) passed, so the criterion sits on its edge; it is
-    reported as an expected failure when missed.  With the
-    exchange that conserves momentum the particles take 94 % of their buoyant weight from the
-    fluid (the rest from the distributor); the earlier, non-conservative implicit drag gave
-    +1.4 % (voidage 0.760).  Not asserted: the core (the middle half of the height) is denser,
-    0.68 (-11 %)."""
+    four-way, the continuity exchange, each particle's own voidage for its drag, PSPG's τ_M
+    bounded by 0.25 ms; 3 s): over the last second the bed's voidage (from its height) within
+    5 % of Richardson-Zaki's 0.760 (measured 0.756, -0.5 %), the fluid carries the bed (the
+    distributor less than 2 % of its buoyant weight; measured 0.0015) and the pressure drop
+    over the bed, from the inlet's force less the hydrostatic part, within 2 % of that weight
+    (measured -0.05 %).  The means over cross-sections below and above the bed read +6.6 %: the P1
+    pressure overshoots at the bed's ends with this τ_M, so they are held to 10 %."""
     from coupling.run import run_scene
     from coupling.scene import load_scene
 
@@ -578,9 +598,9 @@ def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     # the run does not warn of an amplifying exchange (the continuity exchange damps by
     # construction; the held one ran at 1.2 over the last 1.5 s, 1.68 at most)
     assert not [m for m in said if AMPLIFYING in m]
-    assert abs(m["dp_over_weight"] - 1) < 0.1, m
-    if abs(m["dp_over_weight"] - 1) >= 0.02:  # issue 6's criterion, not met yet
-        pytest.xfail(f"Δp A / buoyant weight = {m['dp_over_weight']:.3f}: not within 2 %")
+    assert m["floor_over_weight"] < 0.02, m
+    assert abs(m["dp_over_weight"] - 1) < 0.02, m
+    assert abs(m["dp_section_over_weight"] - 1) < 0.1, m
 
 
 def test_exchange_amplification_limits_of_the_explicit_coupling():
@@ -610,8 +630,9 @@ def _dense_bed(tmp_path, end_time, exchange):
     from coupling.run import run_scene
     from coupling.scene import load_scene
 
-    text = _bed_benchmark()._scene_text(5.566e-5, exchange,
-                                        [("end_time = 3.0", f"end_time = {end_time}")])
+    bench = _bed_benchmark()  # (the scene as these were measured: the cell voidage, τ_M of Δt)
+    text = bench._scene_text(5.566e-5, exchange,
+                             [("end_time = 3.0", f"end_time = {end_time}"), *bench.CELL_VOIDAGE])
     path = tmp_path / "bed.toml"
     path.write_text(text)
     said = []

@@ -137,6 +137,11 @@ BED = os.path.join(ROOT, "scenes", "packed_bed.toml")
     ('youngs = 1.0e6', 'youngs = 1.0e6\nhardness = 3', ["particles.materials.glass.hardness",
                                                        "unknown key"]),
     ('[coupling]', '[coupled]', ["coupled", "unknown section"]),
+    ('pressure_difference = [0, 1]', 'pressure_difference = [0, 1]\nsections = [["w", 0.01]]',
+     ["sections[0]", "'w'", "an axis and a coordinate"]),
+    ('pressure_difference = [0, 1]',
+     'pressure_difference = [0, 1]\nsections = [["z", 0.01]]\nsection_difference = [0, 1]',
+     ["section_difference", "[0, 1]", "indices into sections (0..0)"]),
 ])
 def test_bad_coupled_scene_values_are_named(tmp_path, old, new, words):
     text = open(BED).read()
