@@ -123,7 +123,8 @@ ELEMENT = 'element = "P2-P1"'
 
 
 
-TIME_SCALE = "time_scale = 5.0e-4"  # the scene's PSPG time scale, and its drag's voidage
+# the scene's lines that variants edit: PSPG's time scale and the drag's voidage
+TIME_SCALE = "time_scale = 5.0e-4"
 DRAG_VOIDAGE_SCENE = 'drag_voidage = "kernel"'
 
 

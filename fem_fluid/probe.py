@@ -61,8 +61,9 @@ class SectionProbe:
             raise ValueError(f"axis '{axis}': the mesh is {dim}D")
         x = msh.geometry.x
         comm = msh.comm
-        lo = comm.allreduce(x.min(axis=0, initial=np.inf), op=dx.MPI.MIN)
-        hi = comm.allreduce(x.max(axis=0, initial=-np.inf), op=dx.MPI.MAX)
+        lo, hi = np.empty(3), np.empty(3)  # (buffers: an array reduces element-wise)
+        comm.Allreduce(np.ascontiguousarray(x.min(axis=0, initial=np.inf)), lo, op=dx.MPI.MIN)
+        comm.Allreduce(np.ascontiguousarray(x.max(axis=0, initial=-np.inf)), hi, op=dx.MPI.MAX)
         if not lo[k] <= value <= hi[k]:
             raise ValueError(f"{axis} = {value}: outside the mesh ({lo[k]:.6g} .. {hi[k]:.6g})")
         s = (np.arange(n) + 0.5) / n

@@ -84,17 +84,17 @@ def test_scene_errors_name_the_key():
         CouplingConfig(drag_voidage="kernel", kernel_radius=-1e-3)
 
 
+@pytest.mark.mpi
 def test_a_section_probe_gives_the_mean_over_the_cross_section(comm):
     """The mean of a linear pressure over a plane of the box (midpoint rule: exact), on every
-    rank; a plane beside the mesh is named."""
+    rank (1 and 2); a plane beside the mesh is named."""
     from fem_fluid.probe import SectionProbe
 
     tm = _box(comm)
     V = dx.functionspace(tm.mesh, dx.element("Lagrange", tm.mesh, 1))
     p = dx.dolfinx.fem.Function(V)
     p.interpolate(lambda x: 3.0 + 2.0 * x[0] - 5.0 * x[1] + 7.0 * x[2])
-    lo = tm.mesh.comm.allreduce(tm.mesh.geometry.x.min(axis=0), op=dx.MPI.MIN)
-    hi = tm.mesh.comm.allreduce(tm.mesh.geometry.x.max(axis=0), op=dx.MPI.MAX)
+    lo, hi = np.zeros(3), np.array([0.02, 0.02, 0.04])  # the box of _box
     mid = (lo + hi) / 2
     z = lo[2] + 0.3 * (hi[2] - lo[2])
     assert SectionProbe(tm.mesh, "z", z)(p) == pytest.approx(3 + 2 * mid[0] - 5 * mid[1] + 7 * z,
