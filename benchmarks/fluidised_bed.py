@@ -124,7 +124,7 @@ ELEMENT = 'element = "P2-P1"'
 
 
 # the scene's lines that variants edit: PSPG's time scale and the drag's voidage
-TIME_SCALE = "time_scale = 5.0e-4"
+TIME_SCALE = "time_scale = 3.5e-4"
 DRAG_VOIDAGE_SCENE = 'drag_voidage = "kernel"'
 
 
@@ -419,7 +419,7 @@ def main(argv=None):
                     help="fluid.dt instead of the scene's 2 ms (results *_dt<it>.csv)")
     ap.add_argument("--time-scale", metavar="T",
                     help="fluid.stabilisation.time_scale: 'step' or T s instead of the scene's "
-                    "5e-4 (results *_ts<T>.csv)")
+                    "3.5e-4 (results *_ts<T>.csv)")
     ap.add_argument("--only", type=float, nargs="*", help="these U/u_t only")
     ap.add_argument("--keep", metavar="DIR",
                     help="keep each run (fields, particles, history.csv) in DIR/U<U/u_t>")

@@ -573,12 +573,13 @@ def _bed_benchmark():
 def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     """scenes/fluidised_bed.toml (3840 glass spheres of 0.5 mm in a 1 cm column, U = 0.3 u_t,
     four-way, the continuity exchange, each particle's own voidage for its drag, PSPG's τ_M
-    bounded by 0.25 ms; 3 s): over the last second the bed's voidage (from its height) within
-    5 % of Richardson-Zaki's 0.760 (measured 0.756, -0.5 %), the fluid carries the bed (the
-    distributor less than 2 % of its buoyant weight; measured 0.0015) and the pressure drop
+    bounded by 0.175 ms; 3 s): over the last second the bed's voidage (from its height) within
+    5 % of Richardson-Zaki's 0.760 (measured 0.762, +0.3 %), the fluid carries the bed (the
+    distributor less than 2 % of its buoyant weight; measured 0.0003) and the pressure drop
     over the bed, from the inlet's force less the hydrostatic part, within 2 % of that weight
-    (measured -0.05 %).  The means over cross-sections below and above the bed read +6.6 %: the P1
-    pressure overshoots at the bed's ends with this τ_M, so they are held to 10 %."""
+    (measured -0.10 %).  The means over cross-sections below and above the bed read +9.1 %:
+    the P1 pressure overshoots at the bed's ends with this τ_M (+6 % with 0.25 ms, +12.5 %
+    with 0.125 ms in the benchmark), so they are held to 15 %."""
     from coupling.run import run_scene
     from coupling.scene import load_scene
 
@@ -600,7 +601,7 @@ def test_liquid_fluidised_bed_expands_to_richardson_zaki(tmp_path):
     assert not [m for m in said if AMPLIFYING in m]
     assert m["floor_over_weight"] < 0.02, m
     assert abs(m["dp_over_weight"] - 1) < 0.02, m
-    assert abs(m["dp_section_over_weight"] - 1) < 0.1, m
+    assert abs(m["dp_section_over_weight"] - 1) < 0.15, m
 
 
 def test_exchange_amplification_limits_of_the_explicit_coupling():
