@@ -342,7 +342,7 @@ def plot(rows, u_t: float, path: str) -> None:
     bx.set_ylim(0.85, 1.1)
     bx.legend(fontsize=8)
     bx.set_xlabel("U / u_t")
-    bx.set_ylabel("Δp A or force / buoyant weight (last 1 s, ± error of the mean)")
+    bx.set_ylabel("Δp A or force / buoyant weight W")
     fig.suptitle("Liquid-fluidised bed, 3840 spheres, four-way (last second of 3 s)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
