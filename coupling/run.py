@@ -59,8 +59,9 @@ class _Recorder:
                 row[f"F{c}"] = F[i]
             row["cD"] = self.scale * F[0]
             row["cL"] = self.scale * F[1]
+        pressure = self.solver.pressure() if self.probe is not None or self.sections else None
         if self.probe is not None:
-            p = self.probe(self.solver.pressure())[:, 0]
+            p = self.probe(pressure)[:, 0]
             U = np.linalg.norm(self.probe(self.solver.velocity()), axis=1)
             for i, val in enumerate(p):
                 row[f"p{i}"] = val
@@ -70,8 +71,7 @@ class _Recorder:
             if pd:
                 row["dp"] = p[pd[0]] - p[pd[1]]
         if self.sections:
-            p = self.solver.pressure()
-            ps = [sec(p) for sec in self.sections]
+            ps = [sec(pressure) for sec in self.sections]
             for i, val in enumerate(ps):
                 row[f"ps{i}"] = val
             sd = self.sc.fluid.probes.section_difference
