@@ -698,8 +698,9 @@ def _stiff_cloud_exchange(comm, drag, steps=6, dt=1e-4, threshold=0.0, extra=(),
     X += rng.uniform(-1, 1, X.shape) * 0.45 * (W / n_side - d)
     v0 = np.array([0.3, 0.0, 0.0]) + rng.normal(0, 0.1, X.shape)
     # and one that leaves through a side wall (no DEM walls) in the first step, with the drag
-    # the implicit term had given its cells
-    X, v0 = np.vstack([X, [W - 4e-5, 1e-3, 4.1e-3]]), np.vstack([v0, [2.0, 0.0, 0.0]])
+    # the implicit term had given its cells (it stops within 4.0e-5 m: started 4e-5 from the
+    # wall it ended 4e-7 short of it on one machine, so it starts 1e-5 from it)
+    X, v0 = np.vstack([X, [W - 1e-5, 1e-3, 4.1e-3]]), np.vstack([v0, [2.0, 0.0, 0.0]])
     ps = ParticleSet(len(X))
     ps.add(X, radius=d / 2, density=3200.0, v=v0)
     mt = MaterialTable([Material("p", density=3200.0, poisson=0.25, youngs=1e6)],
