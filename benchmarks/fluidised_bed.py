@@ -23,10 +23,12 @@ Writes benchmarks/results/fluidised_bed.csv and .png; a variant of the scene (``
 packed without drag, then held at U = 0.25 and 0.5 x Wen & Yu's U_mf (Re_mf ~ 0.01, Darcy
 flow) for 1.5 s each with ``coupling.exchange = "continuity"`` (the held exchange blows such a
 bed up, see coupling.manager.exchange_amplification) and the Taylor-Hood element P2-P1.  Over the last 0.5 s: the voidage and
-pressure drop of the whole bed (from its height and the probes below and above it) and of its
-core (two probes inside it), each giving U_mf = U x weight / frictional pressure drop (Δp is
-linear in U at this Re), against Wen & Yu (1966), against Ergun at the measured voidage, and
-against the drag law's own U_mf there.  Writes fluidised_bed_umf.csv and .png.
+pressure drop of the whole bed (from its height and from the inlet's reaction) and of its
+core (two probes inside it), each giving U_mf = U_s x weight / frictional pressure drop (Δp is
+linear in the slip at this Re), against Wen & Yu (1966), against Ergun at the measured voidage,
+and against the drag law's own U_mf there.  The bed still compacts (its particles sink at 5-16 %
+of U), and the liquid they displace flows up through it, so the superficial slip that the drag
+sees is U_s = U - (the particles' mean v_z), not U.  Writes fluidised_bed_umf.csv and .png.
 """
 
 from __future__ import annotations
@@ -210,17 +212,20 @@ def measure_core(run_dir: str, t_end: float, dt_out: float, window: float = 1.0)
 
 def run_fixed(fraction: float, x: np.ndarray, out: str) -> dict:
     """The packed bed ``x`` at U = ``fraction`` x Wen & Yu's U_mf for FIXED_TIME s, measured over
-    the last WINDOW s: its U_mf (Darcy flow: Δp ∝ U) from the pressure drop over the whole bed
-    and from the pressure gradient in its core, each against Ergun's and the drag law's U_mf
-    at the voidage measured there."""
+    the last WINDOW s: its U_mf (Darcy flow: Δp ∝ the superficial slip U_s) from the pressure
+    drop over the whole bed and from the pressure gradient in its core, each against Ergun's and
+    the drag law's U_mf at the voidage measured there.  U_s = U - v_z: with the solids sinking
+    at v_z < 0 over a closed distributor, the fluid's flux is U - (1 - ε) v_z and its slip
+    ε (u - v_z) = U - v_z."""
     U = fraction * wen_yu_umf()
     sc, wall = _run(_packed_scene(U, x), out)
     run_dir = os.path.join(out, "run")
     m = measure(sc, run_dir, WINDOW)
     c = measure_core(run_dir, sc.scene.end_time, sc.scene.output_interval, WINDOW)
-    umf, umf_core = U / m["dp_over_weight"], U / c["grad_over_weight"]
+    slip = U - c["vz_mean"]
+    umf, umf_core = slip / m["dp_over_weight"], slip / c["grad_over_weight"]
     e, ec = m["eps"], c["eps"]
-    return dict(U_over_umf_wen_yu=fraction, U=U, eps_mf=e, eps_std=m["eps_std"],
+    return dict(U_over_umf_wen_yu=fraction, U=U, slip=slip, eps_mf=e, eps_std=m["eps_std"],
                 dp_over_weight=m["dp_over_weight"], dp_sem_over_weight=m["dp_sem_over_weight"],
                 umf=umf, umf_wen_yu=wen_yu_umf(), umf_ergun=ergun_umf(e),
                 umf_drag_law=drag_law_umf(e), error_vs_wen_yu=umf / wen_yu_umf() - 1,
@@ -352,7 +357,7 @@ def plot_umf(rows, path: str) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     umf = wen_yu_umf()
-    x = np.array([float(q["U"]) for q in rows]) / umf
+    x = np.array([float(q["slip"]) for q in rows]) / umf
     ax.errorbar(x, [float(q["dp_over_weight"]) for q in rows],
                 yerr=[float(q["dp_sem_over_weight"]) for q in rows], fmt="o",
                 label="vansdem: Δp over the whole bed / its weight")
@@ -365,7 +370,7 @@ def plot_umf(rows, path: str) -> None:
                              (drag_law_umf(e), "k:", f"Di Felice, ε {e:.3f} (the core's)"),
                              (drag_law_umf(ew), "C0:", f"Di Felice, ε {ew:.3f} (the whole bed's)")):
         ax.plot(r, np.minimum(r * umf / ref, 1.0), style, lw=1, label=name)
-    ax.set_xlabel("U / U_mf (Wen & Yu)")
+    ax.set_xlabel("superficial slip U - v_z (particles) / U_mf (Wen & Yu)")
     ax.set_ylabel("frictional pressure drop / buoyant weight")
     ax.legend(fontsize=8)
     ax.set_title("Below minimum fluidisation: packed beds of 11520 spheres")
@@ -386,7 +391,7 @@ def main_umf(args) -> None:
                 q = run_fixed(fraction, x, tmp)
             rows.append(q)
             print(f"U = {fraction} U_mf (Wen-Yu), {q['wall_s']:.0f} s; mean particle v_z "
-                  f"{q['vz_mean_over_U']:.2g} U", flush=True)
+                  f"{q['vz_mean_over_U']:.2g} U, slip {q['slip'] / q['U']:.3f} U", flush=True)
             for part, k, e, umf in (("whole bed", "", q["eps_mf"], q["umf"]),
                                     ("core", "core_", q["eps_core"], q["umf_core"])):
                 print(f"  {part}: ε {e:.3f}, U_mf {umf:.4g} m/s; against Wen-Yu "

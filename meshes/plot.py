@@ -7,7 +7,6 @@ vertical section through inlet 1 (cut from the mesh's own boundary triangles).
 from __future__ import annotations
 
 import argparse
-import math
 
 import numpy as np
 
