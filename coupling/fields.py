@@ -3,7 +3,9 @@
 ∇p, ∇×u and the material acceleration Du/Dt = (u^n - u^{n-1})/Δt + (∇u^n) u^n (over the fluid
 solver's last step) are interpolated into cell-wise constants (exact for P1 pressure; the
 cell-centre value for P2 velocity) once per fluid step, so a particle reads them by its cell; u
-is evaluated at the centre with the element's own basis (``Function.eval``)."""
+is evaluated at the centre with the element's own basis: for P1 from the centre's barycentric
+coordinates (a gather, 5-10 times cheaper than ``Function.eval`` at 1e5 points), otherwise with
+``Function.eval``."""
 
 from __future__ import annotations
 
@@ -22,6 +24,10 @@ class FluidFields:
         self.solver = solver
         self.u = fem.Function(solver.V)
         self.p = fem.Function(solver.Q)
+        dofs = dx.cell_dofs(solver.V)
+        # a P1 velocity (one node per vertex): its nodes in the order of the cell's vertices
+        linear = dofs.shape[1] == msh.topology.dim + 1 and solver.V.dofmap.index_map_bs == 3
+        self._u_nodes = dofs.astype(np.int64) if linear else None
         D0 = dx.functionspace(msh, dx.element("DG", msh, 0, shape=(3,)))
         self._cell_dofs = dx.cell_dofs(D0)[:, 0]
         self._exprs = []
@@ -34,6 +40,12 @@ class FluidFields:
             self.curl_u = fem.Function(D0)
             self._exprs.append((self.curl_u, dx.expression(ufl.curl(self.u), D0)))
         self._ke = (solver.turbulence.k, solver.turbulence.eps) if k_eps else None
+        self._ke_nodes = None
+        if k_eps:
+            K = self._ke[0].function_space
+            kd = dx.cell_dofs(K)
+            if kd.shape[1] == msh.topology.dim + 1 and K.dofmap.index_map_bs == 1:
+                self._ke_nodes = kd.astype(np.int64)
         self.accel = None
         if accel:
             self.accel = fem.Function(D0)
@@ -71,10 +83,16 @@ class FluidFields:
         a = f.x.array.reshape(-1, 3)
         return a[self._cell_dofs[cells]]
 
-    def k_eps(self, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
-        """(n, 2): the k-ε model's k and ε at points ``x`` in owned ``cells``."""
+    def k_eps(self, x: np.ndarray, cells: np.ndarray, lam=None) -> np.ndarray:
+        """(n, 2): the k-ε model's k and ε at points ``x`` in owned ``cells`` (gathered with
+        the barycentric coordinates ``lam`` where they are P1)."""
         out = np.zeros((len(x), 2))
         if len(x):
+            if lam is not None and self._ke_nodes is not None:
+                nodes = self._ke_nodes[cells]
+                for j, f in enumerate(self._ke):
+                    out[:, j] = np.einsum("nk,nk->n", lam, f.x.array[nodes])
+                return out
             xc, c = np.ascontiguousarray(x), cells.astype(np.int32)
             for j, f in enumerate(self._ke):
                 out[:, j] = np.asarray(f.eval(xc, c)).ravel()
@@ -84,15 +102,26 @@ class FluidFields:
         """(n, 3): the fluid's Du/Dt in owned ``cells``."""
         return self._cellwise(self.accel, cells)
 
-    def at(self, x: np.ndarray, cells: np.ndarray, velocity: bool = True):
+    @property
+    def linear_velocity(self) -> bool:
+        """u is P1: :meth:`at` takes the points' barycentric coordinates instead of ``eval``."""
+        return self._u_nodes is not None
+
+    def at(self, x: np.ndarray, cells: np.ndarray, velocity: bool = True, lam=None):
         """(u, grad_p, curl_u) at points ``x`` in owned ``cells`` (all >= 0); the fields that
-        are not needed (u with ``velocity=False``) come back as zeros."""
+        are not needed (u with ``velocity=False``) come back as zeros.  ``lam``: the points'
+        barycentric coordinates in their cells (a P1 velocity is then gathered from them)."""
         n = len(x)
         u = np.zeros((n, 3))
         gp = np.zeros((n, 3))
         cu = np.zeros((n, 3))
         if n and velocity:
-            u[:] = np.asarray(self.u.eval(np.ascontiguousarray(x), cells.astype(np.int32))).reshape(n, 3)
+            if lam is not None and self._u_nodes is not None:
+                a = self.u.x.array.reshape(-1, 3)
+                u[:] = np.einsum("nk,nkc->nc", lam, a[self._u_nodes[cells]])
+            else:
+                u[:] = np.asarray(self.u.eval(np.ascontiguousarray(x),
+                                              cells.astype(np.int32))).reshape(n, 3)
         if self.grad_p is not None:
             gp[:] = self._cellwise(self.grad_p, cells)
         if self.curl_u is not None:

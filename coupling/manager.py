@@ -423,16 +423,20 @@ class CouplingManager:
         um_col = acc_col + (3 if vmass else 0)
         buf = np.zeros((n, um_col + (3 if self._cell_mean else 0)))
         point = self.config.particle_velocity == "point" or not self.two_way
-        u, gp, cu = self.fields.at(ps.x[mine], cells[mine], velocity=point)
+        smoothed = self.two_way and self.config.void_fraction == "smoothed"
+        lam = None  # the centres' barycentric coordinates: P1 fields at them by a gather
+        if (point and self.fields.linear_velocity) or smoothed or self.walk is not None:
+            lam = self.loc.barycentric(ps.x[mine], cells[mine])
+        u, gp, cu = self.fields.at(ps.x[mine], cells[mine], velocity=point, lam=lam)
         buf[mine, 0:3], buf[mine, 3:6], buf[mine, 6:9] = u, gp, cu
         if self.walk is not None:
-            buf[mine, ke_col:acc_col] = self.fields.k_eps(ps.x[mine], cells[mine])
+            buf[mine, ke_col:acc_col] = self.fields.k_eps(ps.x[mine], cells[mine], lam)
         if vmass:
             buf[mine, acc_col:um_col] = self.fields.acceleration(cells[mine])
         if self.two_way:
             a = self.vf.alpha
-            if self.config.void_fraction == "smoothed":
-                buf[mine, 9] = np.asarray(a.eval(ps.x[mine], cells[mine].astype(np.int32))).ravel()
+            if smoothed:
+                buf[mine, 9] = self.vf.alpha_at(lam, cells[mine])
             else:
                 buf[mine, 9] = a.x.array[self.vf._dof[cells[mine]]]
         else:

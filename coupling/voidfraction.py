@@ -178,6 +178,11 @@ class VoidFraction:
         a[low] = self.alpha_min
         self.alpha.x.scatter_forward()
 
+    def alpha_at(self, lam: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """Smoothed (P1) α_f at the points of barycentric coordinates ``lam`` in owned
+        ``cells``: its vertex values weighted by them."""
+        return np.einsum("nk,nk->n", lam, self.alpha.x.array[self._p1_dofs[cells]])
+
     def points_in_mesh(self, n: int) -> np.ndarray:
         """Whether each of the first n rows had sample points in some rank's cells at the last
         ``distribute`` (all False but with sample points)."""

@@ -175,6 +175,41 @@ def _start_above_a_rank_boundary(tm, comm):
 
 
 @pytest.mark.mpi
+def test_p1_fields_at_the_centres_from_barycentric_coordinates_equal_function_eval(comm):
+    """u (P1-P1), the smoothed α_f and the k-ε model's k and ε gathered at points from their
+    barycentric coordinates (the manager's path) equal ``Function.eval`` there to round-off,
+    for random nodal values, on every rank (1 and 2)."""
+    tm = _box(comm)
+    dem = DEMSolver(ParticleSet(), _materials(), gravity=G, pair_contacts=False)
+    cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names,
+                         FluidParams(dt=1e-3, turbulence="k-epsilon"),
+                         {k: NoSlip() for k in tm.facet_names}, dem,
+                         CouplingConfig(void_fraction="smoothed", smoothing_length=2e-3,
+                                        dispersion="random-walk"))
+    rng = np.random.default_rng(5 + comm.rank)
+    s = cm.fluid
+    s.w.x.array[:] = rng.normal(size=s.w.x.array.shape)
+    for f in (cm.vf.alpha, s.turbulence.k, s.turbulence.eps):
+        f.x.array[:] = rng.uniform(0.5, 1.5, f.x.array.shape)
+    cm.fields.update()
+    x = np.random.default_rng(6).uniform([0, 0, 0], [0.02, 0.02, 0.04], (400, 3))  # all ranks'
+    cells = cm.loc.search(x)
+    x, cells = x[cells >= 0], cells[cells >= 0]
+    assert comm.allreduce(len(x)) == 400
+    lam = cm.loc.barycentric(x, cells)
+    assert cm.fields.linear_velocity
+    u_gather = cm.fields.at(x, cells, lam=lam)[0]
+    u_eval = cm.fields.at(x, cells)[0]
+    assert np.allclose(u_gather, u_eval, rtol=0, atol=1e-12)
+    c32 = cells.astype(np.int32)
+    a_eval = np.asarray(cm.vf.alpha.eval(x, c32)).ravel()
+    assert np.allclose(cm.vf.alpha_at(lam, cells), a_eval, rtol=0, atol=1e-12)
+    assert np.allclose(cm.fields.k_eps(x, cells, lam), cm.fields.k_eps(x, cells), rtol=0,
+                       atol=1e-12)
+    assert np.ptp(u_eval) > 0.5 and np.ptp(a_eval) > 0.1  # the fields vary over the points
+
+
+@pytest.mark.mpi
 def test_particles_that_stay_in_their_cell_are_searched_nowhere(comm):
     """Each rank locates the points it holds (the particles in its cells): after the first
     location a point still in its cell, or in a cell sharing a vertex with it, goes through no
