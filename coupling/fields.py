@@ -14,7 +14,17 @@ import ufl
 
 from fem_fluid import _dolfinx as dx
 
+from .locate import p1_gather
+
 fem = dx.dolfinx.fem
+
+
+def _p1_nodes(V, bs: int):
+    """The nodes of each cell of V (in the order of its vertices) if V is P1 with block size
+    ``bs`` (one node per vertex), otherwise None."""
+    dofs = dx.cell_dofs(V)
+    linear = dofs.shape[1] == V.mesh.topology.dim + 1 and V.dofmap.index_map_bs == bs
+    return dofs.astype(np.int64) if linear else None
 
 
 class FluidFields:
@@ -24,10 +34,7 @@ class FluidFields:
         self.solver = solver
         self.u = fem.Function(solver.V)
         self.p = fem.Function(solver.Q)
-        dofs = dx.cell_dofs(solver.V)
-        # a P1 velocity (one node per vertex): its nodes in the order of the cell's vertices
-        linear = dofs.shape[1] == msh.topology.dim + 1 and solver.V.dofmap.index_map_bs == 3
-        self._u_nodes = dofs.astype(np.int64) if linear else None
+        self._u_nodes = _p1_nodes(solver.V, 3)
         D0 = dx.functionspace(msh, dx.element("DG", msh, 0, shape=(3,)))
         self._cell_dofs = dx.cell_dofs(D0)[:, 0]
         self._exprs = []
@@ -40,12 +47,7 @@ class FluidFields:
             self.curl_u = fem.Function(D0)
             self._exprs.append((self.curl_u, dx.expression(ufl.curl(self.u), D0)))
         self._ke = (solver.turbulence.k, solver.turbulence.eps) if k_eps else None
-        self._ke_nodes = None
-        if k_eps:
-            K = self._ke[0].function_space
-            kd = dx.cell_dofs(K)
-            if kd.shape[1] == msh.topology.dim + 1 and K.dofmap.index_map_bs == 1:
-                self._ke_nodes = kd.astype(np.int64)
+        self._ke_nodes = _p1_nodes(self._ke[0].function_space, 1) if k_eps else None
         self.accel = None
         if accel:
             self.accel = fem.Function(D0)
@@ -91,7 +93,7 @@ class FluidFields:
             if lam is not None and self._ke_nodes is not None:
                 nodes = self._ke_nodes[cells]
                 for j, f in enumerate(self._ke):
-                    out[:, j] = np.einsum("nk,nk->n", lam, f.x.array[nodes])
+                    out[:, j] = p1_gather(lam, f.x.array, nodes)
                 return out
             xc, c = np.ascontiguousarray(x), cells.astype(np.int32)
             for j, f in enumerate(self._ke):
@@ -117,8 +119,7 @@ class FluidFields:
         cu = np.zeros((n, 3))
         if n and velocity:
             if lam is not None and self._u_nodes is not None:
-                a = self.u.x.array.reshape(-1, 3)
-                u[:] = np.einsum("nk,nkc->nc", lam, a[self._u_nodes[cells]])
+                u[:] = p1_gather(lam, self.u.x.array.reshape(-1, 3), self._u_nodes[cells])
             else:
                 u[:] = np.asarray(self.u.eval(np.ascontiguousarray(x),
                                               cells.astype(np.int32))).reshape(n, 3)

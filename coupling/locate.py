@@ -27,6 +27,13 @@ from .errors import CouplingError
 TOL = 1e-10  # barycentric tolerance (relative to the cell), for points on faces
 
 
+def p1_gather(lam: np.ndarray, nodal: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """A P1 field at points of barycentric coordinates ``lam`` (n, 4) in cells whose nodes, in
+    the order of their vertices, are ``nodes`` (n, 4): Σ_k lam_k nodal[node_k], for scalar
+    (m,) or vector (m, 3) nodal values."""
+    return np.einsum("nk,nk...->n...", lam, nodal[nodes])
+
+
 @njit(cache=True)
 def _bary(x, i, c, X0, Jinv):
     """Barycentric coordinates (λ_0, λ_1, λ_2, λ_3) of point x[i] in straight cell c."""

@@ -436,7 +436,7 @@ class CouplingManager:
         if self.two_way:
             a = self.vf.alpha
             if smoothed:
-                buf[mine, 9] = self.vf.alpha_at(lam, cells[mine])
+                buf[mine, 9] = self.vf.p1_at(self.vf.alpha, lam, cells[mine])
             else:
                 buf[mine, 9] = a.x.array[self.vf._dof[cells[mine]]]
         else:
@@ -783,9 +783,10 @@ class CouplingManager:
         if self.config.void_fraction == "smoothed":  # K_s and α_f at the particle
             mine = np.flatnonzero(cells >= 0)
             if len(mine):
-                x, cl = ps.x[mine], cells[mine].astype(np.int32)
-                k = np.asarray(vf.K_s.eval(x, cl)).ravel()
-                r[mine] = dt_f * k / (self.rho * np.asarray(vf.alpha.eval(x, cl)).ravel())
+                cl = cells[mine]
+                lam = self.loc.barycentric(ps.x[mine], cl)
+                alpha = vf.p1_at(vf.alpha, lam, cl)
+                r[mine] = dt_f * vf.p1_at(vf.K_s, lam, cl) / (self.rho * alpha)
         else:  # the cells of a particle's sample points, on whichever rank they are
             r = self._owned_sum(np.bincount(vf.rows, weights=vf.weights * field[vf.cells],
                                             minlength=rows))

@@ -34,6 +34,7 @@ import ufl
 from fem_fluid import _dolfinx as dx
 
 from .errors import CouplingError
+from .locate import p1_gather
 
 fem = dx.dolfinx.fem
 PETSc = dx.PETSc
@@ -178,10 +179,10 @@ class VoidFraction:
         a[low] = self.alpha_min
         self.alpha.x.scatter_forward()
 
-    def alpha_at(self, lam: np.ndarray, cells: np.ndarray) -> np.ndarray:
-        """Smoothed (P1) α_f at the points of barycentric coordinates ``lam`` in owned
-        ``cells``: its vertex values weighted by them."""
-        return np.einsum("nk,nk->n", lam, self.alpha.x.array[self._p1_dofs[cells]])
+    def p1_at(self, f, lam: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """A field of the smoothing's P1 space (α_f, K_s with ``smoothed``) at the points of
+        barycentric coordinates ``lam`` in owned ``cells``."""
+        return p1_gather(lam, f.x.array, self._p1_dofs[cells])
 
     def points_in_mesh(self, n: int) -> np.ndarray:
         """Whether each of the first n rows had sample points in some rank's cells at the last
@@ -262,8 +263,7 @@ class VoidFraction:
         """(rows, 3): what each (particle, cell) row sees of the P1 vector field ``f`` through
         the adjoint of the load, so that Σ β seen = ∫ K_s f dx: ``f`` at the centre (linear
         deposit) or its cell mean (``cell_means``, by the caller, otherwise)."""
-        a = f.x.array.reshape(-1, 3)
-        return np.einsum("rk,rkc->rc", self.lam, a[self.lam_dofs])
+        return p1_gather(self.lam, f.x.array.reshape(-1, 3), self.lam_dofs)
 
     def fluid_terms(self):
         """(S, K, KU) as the fluid sees them: the cell-wise fields, or their smoothed P1

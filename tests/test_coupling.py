@@ -176,7 +176,7 @@ def _start_above_a_rank_boundary(tm, comm):
 
 @pytest.mark.mpi
 def test_p1_fields_at_the_centres_from_barycentric_coordinates_equal_function_eval(comm):
-    """u (P1-P1), the smoothed α_f and the k-ε model's k and ε gathered at points from their
+    """u (P1-P1), the smoothed α_f and K_s and the k-ε model's k and ε gathered at points from their
     barycentric coordinates (the manager's path) equal ``Function.eval`` there to round-off,
     for random nodal values, on every rank (1 and 2)."""
     tm = _box(comm)
@@ -189,7 +189,7 @@ def test_p1_fields_at_the_centres_from_barycentric_coordinates_equal_function_ev
     rng = np.random.default_rng(5 + comm.rank)
     s = cm.fluid
     s.w.x.array[:] = rng.normal(size=s.w.x.array.shape)
-    for f in (cm.vf.alpha, s.turbulence.k, s.turbulence.eps):
+    for f in (cm.vf.alpha, cm.vf.K_s, s.turbulence.k, s.turbulence.eps):
         f.x.array[:] = rng.uniform(0.5, 1.5, f.x.array.shape)
     cm.fields.update()
     x = np.random.default_rng(6).uniform([0, 0, 0], [0.02, 0.02, 0.04], (400, 3))  # all ranks'
@@ -203,7 +203,9 @@ def test_p1_fields_at_the_centres_from_barycentric_coordinates_equal_function_ev
     assert np.allclose(u_gather, u_eval, rtol=0, atol=1e-12)
     c32 = cells.astype(np.int32)
     a_eval = np.asarray(cm.vf.alpha.eval(x, c32)).ravel()
-    assert np.allclose(cm.vf.alpha_at(lam, cells), a_eval, rtol=0, atol=1e-12)
+    assert np.allclose(cm.vf.p1_at(cm.vf.alpha, lam, cells), a_eval, rtol=0, atol=1e-12)
+    k_eval = np.asarray(cm.vf.K_s.eval(x, c32)).ravel()  # the implicit threshold's K_s
+    assert np.allclose(cm.vf.p1_at(cm.vf.K_s, lam, cells), k_eval, rtol=0, atol=1e-12)
     assert np.allclose(cm.fields.k_eps(x, cells, lam), cm.fields.k_eps(x, cells), rtol=0,
                        atol=1e-12)
     assert np.ptp(u_eval) > 0.5 and np.ptp(a_eval) > 0.1  # the fields vary over the points
