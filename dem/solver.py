@@ -209,10 +209,14 @@ class DEMSolver:
         self._forces_current = False
 
     # --- storage that follows the particles ---------------------------------------------------------
-    def _allocate(self, cap: int, rows: int | None = None) -> None:
-        """Per-particle arrays for ``cap`` rows, keeping the first ``rows`` (default: those the
-        neighbour list covers)."""
-        old = None if self._cap == 0 else (self.F, self.T, self.wfeat, self.whist, self.winfo)
+    _PER_ROW = ("F", "T", "wfeat", "whist", "winfo", "ended", "x_ref")  # arrays with a row a particle
+
+    def _allocate(self, cap: int, keep: bool = True) -> None:
+        """Per-particle arrays for ``cap`` rows.  With ``keep`` every row of the old arrays is
+        kept: insertion may have grown the ParticleSet several times since the arrays were last
+        sized, so the rows in use can outnumber the old arrays' rows; rows past the particles
+        in use are clean in both (rebuilds and hand-overs clear them)."""
+        old = [getattr(self, k) for k in self._PER_ROW] if keep and self._cap else None
         self.F = np.zeros((cap, 3))
         self.T = np.zeros((cap, 3))
         self.wfeat = np.full((cap, MAX_WALL_CONTACTS), -1, dtype=np.int64)
@@ -221,10 +225,16 @@ class DEMSolver:
         self.ended = np.full((cap, MAX_WALL_CONTACTS, N_RECORD), -1.0)
         self.x_ref = np.zeros((cap, 3))
         if old is not None:
-            n = max(self._n_list if rows is None else rows, 0)
-            for new, o in zip((self.F, self.T, self.wfeat, self.whist, self.winfo), old):
-                new[:n] = o[:n]
+            for k, o in zip(self._PER_ROW, old):
+                m = min(len(o), cap)
+                getattr(self, k)[:m] = o[:m]
         self._cap = cap
+
+    def _fit_capacity(self) -> None:
+        """Grow the per-particle arrays to the ParticleSet's capacity (insertion, ghosts and
+        arrivals grow the set, never these arrays)."""
+        if self.particles.capacity > self._cap:
+            self._allocate(self.particles.capacity)
 
     _n_list = 0  # particles covered by the current neighbour list
     bounds = None  # no list built yet (a run may start, and stay, without particles)
@@ -274,8 +284,7 @@ class DEMSolver:
             flip = np.zeros(0, dtype=np.bool_)
             vals = np.zeros((0, self._hist_width))
         n = ps.n
-        if ps.capacity > self._cap:
-            self._allocate(ps.capacity, n)
+        self._fit_capacity()
         alive = ps.alive[:n]
         self.removed += int(n - np.count_nonzero(alive))
         rmax = float(ps.radius[:n][alive].max()) if np.any(alive) else 0.0
@@ -303,8 +312,7 @@ class DEMSolver:
             a[m:] = -1 if a is self.wfeat else 0.0  # rows a later insertion takes start clean
         if halo is not None:  # ghost rows [m, m + g): a grid over them and the owned ones
             g = halo.build(ps, m, rmax + skin)  # also for the sample-point void fraction
-            if ps.capacity > self._cap:
-                self._allocate(ps.capacity, m)
+            self._fit_capacity()
             if g:
                 lo, inv, dims = grid.grid_geometry(ps.x, ps.radius, m + g, skin)
                 cell_all = grid.cell_of(ps.x, m + g, lo, inv, dims)
@@ -465,6 +473,7 @@ class DEMSolver:
             raise DEMError("migrate: the solver has no halo (a DEM on one rank owns everything)")
         ps = self.particles
         n = ps.n
+        self._fit_capacity()  # rows inserted since the last rebuild may lie past the arrays
         me = halo.comm.rank
         dest = np.asarray(dest, dtype=np.int64)
         pay = (np.zeros((n, 0)) if payload is None else np.asarray(payload, float).reshape(
@@ -521,8 +530,7 @@ class DEMSolver:
             arr[:len(keep)] = arr[keep]
         ps._grow(len(keep) + k)
         m0 = len(keep)
-        if ps.capacity > self._cap:
-            self._allocate(ps.capacity, m0)
+        self._fit_capacity()
         unpack(ps, m0, got[:, :nf], GHOST_FIELDS)
         ps.alive[m0:m0 + k] = True
         ps.n = m0 + k
@@ -554,6 +562,7 @@ class DEMSolver:
 
     def state(self) -> dict:
         """Everything that evolves, as arrays: restoring it continues the run bitwise."""
+        self._fit_capacity()  # rows inserted since the last rebuild get their (clean) state too
         n = self.particles.n
         d = {f"p_{k}": v for k, v in self.particles.state().items()}
         for k in self._STATE:
@@ -588,7 +597,7 @@ class DEMSolver:
                            "rolling model or thread count than this solver has")
         self.particles = ParticleSet.from_state({k[2:]: v for k, v in d.items()
                                                  if k.startswith("p_")})
-        self._allocate(self.particles.capacity)
+        self._allocate(self.particles.capacity, keep=False)
         n = self.particles.n
         for k in self._STATE:
             if k in ("start", "nbr", "hist", "tstart", "tlist", "near", "bounds", "spill"):
@@ -615,8 +624,7 @@ class DEMSolver:
             self.halo.restore(d)
             g = len(d["ghosts"])
             self.particles._grow(n + g)
-            if self.particles.capacity > self._cap:
-                self._allocate(self.particles.capacity, n)
+            self._fit_capacity()
             unpack(self.particles, n, d["ghosts"], GHOST_FIELDS)
             self.particles.alive[n:n + g] = True
             self._carried = ((d["carried_keys"], d["carried_flip"], d["carried_vals"])

@@ -152,3 +152,68 @@ def test_v_sum_gives_the_drag_impulse_each_particle_felt_through_rebuilds():
     rhs = t * (F[k] + m[k, None] * np.array([0, 0, -9.81])) + drag
     assert np.allclose(lhs, rhs, rtol=0, atol=1e-12 * np.abs(m[k, None] * u[k]).max())
     assert np.abs(drag).max() > 0.5 * np.abs(lhs).max()  # the drag carries the change
+
+
+def _floor_heap(capacity):
+    """A layer of spheres resting on the floor of a box (their wall contacts open), and an
+    inserter above it that lets in 20, then 40, then 80 per call."""
+    ps = ParticleSet(capacity=capacity)
+    g = np.arange(5e-4, 4.5e-3, 1e-3)
+    X = np.stack(np.meshgrid(g, g, [4e-4]), -1).reshape(-1, 3)[:12]
+    ps.add(X, radius=4e-4, density=MAT.density)
+    s = DEMSolver(ps, MT, Walls().box([0, 0, 0], [5e-3, 5e-3, 2e-2]), gravity=(0, 0, -9.81),
+                  threads=1)
+    ins = Inserter(Box((2e-4, 2e-4, 2e-3), (4.8e-3, 4.8e-3, 1.8e-2)), rate=1e6,
+                   velocity=(0, 0, -0.1), size=SizeDistribution("constant", d=4e-4),
+                   density=MAT.density, seed=9)
+    return s, ins
+
+
+def _by_gid(s):
+    """Each particle's state and its open wall contacts (feature, history, info), by id."""
+    ps = s.particles
+    o = np.argsort(ps.view("gid"))
+    rows = [ps.view(k)[o] for k in ("gid", "x", "v", "omega")]
+    rows += [getattr(s, k)[:ps.n][o] for k in ("wfeat", "whist", "winfo")]
+    return np.hstack([a.reshape(len(o), -1) for a in rows])
+
+
+def _grow_and_run(s, ins, dt, checkpoint_at=None):
+    """Insertion that grows the set three times between two rebuilds, then steps; the state
+    of ``checkpoint_at`` ('grown': right after the insertions, 'stepped': after the steps)
+    restored into a fresh solver, which then continues instead."""
+    s.advance(400, dt)  # the layer settles: wall contacts are open
+    assert np.count_nonzero(s.wfeat[:s.particles.n] >= 0) >= 12
+    for k in (20, 40, 80):
+        ins.insert(s.particles, k / ins.rate)
+    if checkpoint_at == "grown":
+        s = _restored(s)
+    s.advance(300, dt)
+    if checkpoint_at == "stepped":
+        s = _restored(s)
+    s.advance(300, dt)
+    return s
+
+
+def _restored(s):
+    fresh = DEMSolver(ParticleSet(), MT, s.walls, gravity=(0, 0, -9.81), threads=1)
+    fresh.restore(s.state())
+    return fresh
+
+
+@pytest.mark.parametrize("checkpoint_at", [None, "grown", "stepped"])
+def test_insertion_past_the_capacity_between_rebuilds_changes_nothing(checkpoint_at):
+    """The particle set grows 16 -> 256 rows in three insertions between two neighbour-list
+    rebuilds while wall contacts are open (the coupled run's path: insert, then advance); the
+    run equals, bitwise, the one whose set had room for everything from the start, also when
+    it is checkpointed right after the growth or after the steps and continued from there."""
+    dt = 1e-6
+    ref, ins = _floor_heap(capacity=4096)
+    ref = _grow_and_run(ref, ins, dt)
+    s, ins = _floor_heap(capacity=16)
+    s = _grow_and_run(s, ins, dt, checkpoint_at)
+    assert s.particles.n == ref.particles.n == 152
+    assert np.count_nonzero(s.wfeat[:152] >= 0) >= 12  # the layer's contacts are still open
+    assert np.array_equal(_by_gid(s), _by_gid(ref))
+    a, b = s.impact_records(), ref.impact_records()
+    assert all(np.array_equal(a[k], b[k]) for k in a)
