@@ -870,3 +870,55 @@ def test_hard_case_dense_packing_and_particles_larger_than_cells(comm):
     cm, ps, u = _cloud(comm, 5, 1.6e-3, 2500.0, (1000.0, 1e-3), 0.01, cfg, 5, 1e-3)
     assert cm.vf.bound_hits > 0 and cm.vf.alpha.x.array.min() >= 0.3
     assert np.all(np.isfinite(u)) and np.all(np.isfinite(ps.view("v")))
+
+
+# --- insertion past the particle set's capacity, under the fluid's ownership ------------------------
+def _inserted_heap(comm, tm, capacity):
+    """A layer of 1 mm spheres on the box's floor (wall contacts open), frozen quiescent liquid
+    (one-way), then three insertions (20, 40, 80 spheres, every rank the same ones before the
+    fluid's ownership keeps its own) between two steps, growing each rank's set from
+    ``capacity`` rows several times; the spheres of every rank by id afterwards."""
+    from dem import Walls
+    from dem.insertion import Box, Inserter, SizeDistribution
+
+    params = FluidParams(density=1000.0, viscosity=1e-3, dt=1e-3, scheme="bdf1", gravity=G,
+                         steady=True)
+    ps = ParticleSet(capacity=capacity)
+    g = np.arange(1.5e-3, 0.019, 2.5e-3)
+    ps.add(np.stack(np.meshgrid(g, g[:3], [5e-4]), -1).reshape(-1, 3)[:12], radius=5e-4,
+           density=RHO_P)
+    dem = DEMSolver(ps, _materials(), Walls().box((0, 0, 0), (0.02, 0.02, 0.04)), gravity=G,
+                    pair_contacts=False)
+    cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, params,
+                         {k: NoSlip() for k in tm.facet_names}, dem,
+                         CouplingConfig(mode="one-way", forces=("drag:di-felice",)))
+    ins = Inserter(Box((1e-3, 1e-3, 0.01), (0.019, 0.019, 0.035)), rate=1e5,
+                   velocity=(0, 0, -0.1), size=SizeDistribution("constant", d=1e-3),
+                   density=RHO_P, seed=4)
+    cm.initialise()
+    for _ in range(3):
+        cm.step(params.dt)
+    layer_contacts = comm.allreduce(int(np.count_nonzero(dem.wfeat[:dem.particles.n] >= 0)))
+    for k in (20, 40, 80):
+        near = cm.particles_near(*ins.reach(k / ins.rate)) if comm.size > 1 else None
+        ins.insert(dem.particles, k / ins.rate, existing=near)
+    grown = comm.allreduce(dem.particles.capacity, op=dx.MPI.MIN)
+    for _ in range(3):
+        cm.step(params.dt)
+    p = dem.particles
+    mine = np.column_stack([p.view("gid"), p.view("x"), p.view("v"), p.view("omega")])
+    every = np.vstack(comm.allgather(mine))
+    return every[np.argsort(every[:, 0])], layer_contacts, grown
+
+
+@pytest.mark.mpi
+def test_insertion_past_the_capacity_under_the_fluid_ownership_changes_nothing(comm):
+    """The coupled run's path (insert on every rank, then the step locates, hands over and
+    rebuilds): each rank's set grows 16 -> 256 rows between two rebuilds while the layer's
+    wall contacts are open, and the result equals, bitwise, that of sets with room for
+    everything from the start (on 1 and 2 ranks; the DEM's capacity crash of make run)."""
+    tm = _box(comm)
+    ref, _, _ = _inserted_heap(comm, tm, capacity=4096)
+    got, contacts, grown = _inserted_heap(comm, tm, capacity=16)
+    assert contacts >= 12 and grown >= 256
+    assert len(got) == 152 and np.array_equal(got, ref)
