@@ -28,10 +28,12 @@ import dolfinx.io  # noqa: E402
 import numpy as np  # noqa: E402
 import ufl  # noqa: E402
 
+from .errors import FluidError  # noqa: E402
+
 __all__ = [
     "MPI", "PETSc", "ScalarType", "VERSION", "HAS_ADIOS2",
     "cpp_mesh", "geometry_degree", "element", "mixed_element", "functionspace", "element_degree",
-    "form", "interpolation_points", "expression", "petsc_vec", "create_vector", "create_matrix",
+    "form", "one_subdomain_data", "interpolation_points", "expression", "petsc_vec", "create_vector", "create_matrix",
     "assemble_matrix", "assemble_vector", "apply_lifting", "set_bc", "scatter_reverse_add",
     "bb_tree", "compute_collisions_points", "cell_dofs", "model_to_mesh", "field_writer",
 ]
@@ -95,8 +97,35 @@ def element_degree(V) -> int:
 
 
 # --- forms and expressions --------------------------------------------------------------------------
+def one_subdomain_data(ufl_form):
+    """``ufl_form`` with every integral of a type on one ``subdomain_data`` object: DOLFINx 0.9
+    asserts that they share it (``fem/forms.py``: ``all(d is data[0] for d in data)``), so a
+    form may not mix ``ufl.ds`` with ``ds(tag)`` of a MeshTags there; 0.5 and 0.11 accept it.
+    A data-less integral takes its type's tags, which changes nothing it integrates (an
+    ``everywhere`` integral's entities never come from the tags; 0.5, 0.9 and 0.11 alike).  Two
+    different tag objects in one integral type are refused."""
+    data: dict[str, object] = {}
+    for itg in ufl_form.integrals():
+        d = itg.subdomain_data()
+        if d is None:
+            continue
+        kind = itg.integral_type()
+        if data.setdefault(kind, d) is not d:
+            raise FluidError(f"form: its {kind} integrals use two different subdomain_data "
+                             "(MeshTags) objects; DOLFINx 0.9 needs one per integral type: "
+                             "build one ufl.Measure per mesh and tag set and use it throughout")
+    if all(itg.subdomain_data() is data.get(itg.integral_type())
+           for itg in ufl_form.integrals()):
+        return ufl_form
+    return ufl.Form([itg.reconstruct(subdomain_data=data.get(itg.integral_type()))
+                     for itg in ufl_form.integrals()])
+
+
 def form(ufl_form, jit_options: dict | None = None, form_compiler_options: dict | None = None):
-    """Compile a UFL form (the keyword names changed from ``*_params`` to ``*_options`` in 0.6)."""
+    """Compile a UFL form (the keyword names changed from ``*_params`` to ``*_options`` in 0.6;
+    the integrals' subdomain data are unified first, see :func:`one_subdomain_data`)."""
+    if isinstance(ufl_form, ufl.Form):
+        ufl_form = one_subdomain_data(ufl_form)
     if VERSION >= (0, 6):
         return dolfinx.fem.form(ufl_form, jit_options=jit_options,
                                 form_compiler_options=form_compiler_options)

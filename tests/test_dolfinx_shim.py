@@ -87,6 +87,39 @@ def test_assembly_with_lifting_matches_a_hand_computed_dirichlet_solve(msh):
     assert msh.comm.allreduce(err, op=dx.MPI.MAX) < 1e-12
 
 
+def _side_tags(msh, *tagged):
+    """Facet tags of the unit square: 1 on x = 0, 2 on x = 1 (those in ``tagged``)."""
+    fdim = msh.topology.dim - 1
+    where = {1: lambda x: np.isclose(x[0], 0.0), 2: lambda x: np.isclose(x[0], 1.0)}
+    facets = [dx.dolfinx.mesh.locate_entities_boundary(msh, fdim, where[t]) for t in tagged]
+    idx = np.concatenate(facets).astype(np.int32)
+    val = np.concatenate([np.full(len(f), t, dtype=np.int32) for f, t in zip(facets, tagged)])
+    order = np.argsort(idx)
+    return dx.dolfinx.mesh.meshtags(msh, fdim, idx[order], val[order])
+
+
+@pytest.mark.mpi
+def test_a_form_may_mix_the_whole_boundary_with_tagged_parts(msh):
+    """ufl.ds (no tags) beside ds(tag) of a MeshTags in one form, as the VANS continuity term
+    and the outlet terms do: DOLFINx 0.9 asserts one subdomain_data per integral type, so the
+    shim gives the data-less integral the tags; it still integrates the whole boundary, on
+    every version. Two different tag objects in one integral type are refused by name."""
+    tags = _side_tags(msh, 1, 2)
+    ds = ufl.Measure("ds", domain=msh, subdomain_data=tags)
+    x = ufl.SpatialCoordinate(msh)
+    whole_and_parts = dx.form(1.0 * ufl.ds(domain=msh) + x[1] * ds(1) + 10.0 * ds(2)
+                              + x[0] * ufl.dx)
+
+    def total(f):
+        return msh.comm.allreduce(fem.assemble_scalar(f), op=dx.MPI.SUM)
+
+    # perimeter 4, ∫_{x=0} y = 1/2, 10 x (length of x = 1), ∫ x dx = 1/2
+    assert total(whole_and_parts) == pytest.approx(4.0 + 0.5 + 10.0 + 0.5, rel=1e-13)
+    other = ufl.Measure("ds", domain=msh, subdomain_data=_side_tags(msh, 2))
+    with pytest.raises(dx.FluidError, match="two different subdomain_data"):
+        dx.form(1.0 * ds(1) + 1.0 * other(2))
+
+
 def test_petsc_vec_shares_memory_with_the_function(msh):
     Q = dx.functionspace(msh, dx.element("Lagrange", msh, 1))
     f = fem.Function(Q)
