@@ -1,27 +1,40 @@
 # vansdem: the commands the README names.  Everything runs with Debian's /usr/bin/python3, except
-# test-latest, which runs the same suite in a venv with the current DOLFINx (0.11 wheel).
+# test-latest, which runs the same suite in a venv with the current DOLFINx (0.11 wheel), and
+# test-debian13, which runs `make test` in a Debian 13 root (DOLFINx 0.9) made by debootstrap.
 PY      := /usr/bin/python3
 MPIEXEC ?= mpirun
 SCENE   ?= scenes/fpp_default.toml
+TEST_WORKERS ?= auto
 OUT     ?= results/$(basename $(notdir $(SCENE)))
 export PYTHONPATH := $(CURDIR)
 # OpenMPI refuses root without these (MPICH ignores them)
 export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 
-.PHONY: setup run test test-latest bench bench-quick clean
+.PHONY: setup install run test test-debian13 test-latest bench bench-quick clean
 
 setup:
 	@bash scripts/install-debian.sh
+
+# the `vansdem` command: a venv seeing Debian's packages, linked into $(PREFIX)/bin
+install: setup
+	@bash scripts/install-vansdem.sh
 
 # runs the scene into $(OUT); for an FPP device scene also writes its report ($(OUT)/report)
 run: setup
 	$(PY) -m coupling run $(SCENE) -o $(OUT)
 	@if grep -q '^generator = "fpp"' $(SCENE); then $(PY) -m coupling report $(OUT); fi
 
+# the serial tests on pytest-xdist's workers (one per core; they share the cores' numba threads,
+# tests/conftest.py), then the MPI tests on 2 ranks
 test: setup
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q -n $(TEST_WORKERS) tests
 	$(MPIEXEC) -n 2 $(PY) -m pytest -q -m mpi tests
+
+# the whole suite on Debian 13 (DOLFINx 0.9) from a Debian 12 machine, as root: the root is made
+# once in $(DEBIAN13_ROOT) (default /var/cache/vansdem/debian13) and reused
+test-debian13:
+	@bash scripts/test-debian13.sh make test
 
 # one process per test file: in one process the 0.11 wheel crashed after ~200 tests (a
 # std::vector max_size error in locate_dofs_topological, then a segfault; not yet traced)

@@ -103,15 +103,16 @@ class _Recorder:
         write_atomic(path, buf.getvalue())
 
 
-def share_cores(comm) -> int:
-    """Numba threads per rank: the cores of this node divided among its ranks, unless
+def share_cores(comm, groups: int = 1) -> int:
+    """Numba threads per rank: the cores of this node divided among its ranks (and among
+    ``groups`` such jobs side by side, e.g. pytest-xdist's workers), unless
     ``NUMBA_NUM_THREADS`` says otherwise.  Two ranks each spinning up a thread per core made the
     DEM 25x slower on 2 cores (OpenMP threads busy-wait for the cores the other rank holds)."""
     import numba
 
     if "NUMBA_NUM_THREADS" in os.environ:
         return numba.get_num_threads()
-    local = comm.Split_type(dx.MPI.COMM_TYPE_SHARED).size
+    local = comm.Split_type(dx.MPI.COMM_TYPE_SHARED).size * max(1, groups)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     n = max(1, min(numba.config.NUMBA_NUM_THREADS, (cores or 1) // local))
     numba.set_num_threads(n)

@@ -5,7 +5,8 @@ set -euo pipefail
 
 PACKAGES=(
   python3-dolfinx python3-petsc4py python3-mpi4py python3-numba python3-gmsh
-  python3-pytest python3-scipy python3-matplotlib openmpi-bin python3-venv
+  python3-pytest python3-pytest-xdist python3-scipy python3-matplotlib openmpi-bin
+  python3-venv python3-setuptools python3-wheel  # make install: the vansdem command's venv
   libopenblas0-serial  # optimised BLAS: MUMPS factorisations are 4x faster than with reference BLAS
 )
 

@@ -5,7 +5,7 @@
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 VENV=${VENV:-$here/.venv-latest}
-REQ='dolfinx-solver-real==0.11.* numba gmsh pytest scipy matplotlib'
+REQ='dolfinx-solver-real==0.11.* numba gmsh pytest pytest-xdist scipy matplotlib'
 
 find_python() {
   local c v

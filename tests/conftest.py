@@ -13,10 +13,10 @@ from coupling.run import share_cores
 sys.path.insert(0, os.path.dirname(__file__))  # tests/exact.py
 
 
-# under mpirun the ranks share the cores' numba threads, as a run does: with a test's own
-# DEMSolver on numba's default (a thread per core) on each of two ranks the 0.11 leg (MPICH)
-# took 1,571 s, 213 s shared
-share_cores(dx.MPI.COMM_WORLD)
+# under mpirun the ranks share the cores' numba threads, as a run does, and so do pytest-xdist's
+# workers: with a test's own DEMSolver on numba's default (a thread per core) on each of two
+# ranks the 0.11 leg (MPICH) took 1,571 s, 213 s shared
+share_cores(dx.MPI.COMM_WORLD, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
 
 
 @pytest.fixture
