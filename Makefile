@@ -36,11 +36,9 @@ test: setup
 test-debian13:
 	@bash scripts/test-debian13.sh make test
 
-# one process per test file: in one process the 0.11 wheel crashed after ~200 tests (a
-# std::vector max_size error in locate_dofs_topological, then a segfault; not yet traced)
 test-latest: setup
 	@venv=$$(bash scripts/venv-latest.sh | tail -n 1) && \
-	  for f in tests/test_*.py; do $$venv/bin/python -m pytest -q $$f || exit 1; done && \
+	  $$venv/bin/python -m pytest -q -n $(TEST_WORKERS) tests && \
 	  $$venv/bin/mpirun -n 2 $$venv/bin/python -m pytest -q -m mpi tests
 
 bench: setup

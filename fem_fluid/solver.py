@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import itertools
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,6 +51,25 @@ def petsc_has(pc_type: str, solver_type: str | None = None) -> bool:
         return True
     except PETSc.Error:
         return False
+
+
+def _weak(method):
+    """``method`` (bound) for PETSc to hold without keeping its object alive.  A SNES keeps its
+    callbacks in the C object, and petsc4py built for the limited API (the 0.11 wheel's
+    ``PETSc.abi3.so``) shows them to no garbage collector, so solver -> SNES -> bound method ->
+    solver was a cycle never collected: each FluidSolver lived until exit with its MPI
+    communicators, and a long process (the test suite) ran out of them (MPICH aborts, or
+    DOLFINx's ``locate_dofs_topological`` raises std::length_error)."""
+    ref = weakref.WeakMethod(method)
+    name = method.__name__
+
+    def call(*args):
+        bound = ref()
+        if bound is None:
+            raise FluidError(f"{name}: the FluidSolver of this SNES no longer exists")
+        return bound(*args)
+
+    return call
 
 
 def _reason_name(enum, value: int) -> str:
@@ -347,8 +367,8 @@ class FluidSolver:
         self._opts = self._petsc_options()
         for k, v in self._opts.items():
             opts[prefix + k] = "" if v is None else (str(v).lower() if isinstance(v, bool) else v)
-        snes.setFunction(self._assemble_F, self.b)
-        snes.setJacobian(self._assemble_J, self.A)
+        snes.setFunction(_weak(self._assemble_F), self.b)  # weak: see _weak
+        snes.setJacobian(_weak(self._assemble_J), self.A)
         snes.setTolerances(rtol=so.rtol, atol=so.atol, max_it=so.max_it)
         ksp = snes.getKSP()
         ksp.setOperators(self.A)

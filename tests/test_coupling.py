@@ -915,10 +915,17 @@ def _inserted_heap(comm, tm, capacity):
 def test_insertion_past_the_capacity_under_the_fluid_ownership_changes_nothing(comm):
     """The coupled run's path (insert on every rank, then the step locates, hands over and
     rebuilds): each rank's set grows 16 -> 256 rows between two rebuilds while the layer's
-    wall contacts are open, and the result equals, bitwise, that of sets with room for
-    everything from the start (on 1 and 2 ranks; the DEM's capacity crash of make run)."""
+    wall contacts are open, and the result equals that of sets with room for everything from
+    the start (the DEM's capacity crash of make run): bitwise on one rank; on two, to 1e-9
+    (m, m/s, 1/s), since MUMPS on 2 ranks sums in the order messages arrive, so two identical
+    runs already differ (measured up to 5e-12; lost wall contacts would move the layer by
+    orders of magnitude more)."""
     tm = _box(comm)
     ref, _, _ = _inserted_heap(comm, tm, capacity=4096)
     got, contacts, grown = _inserted_heap(comm, tm, capacity=16)
     assert contacts >= 12 and grown >= 256
-    assert len(got) == 152 and np.array_equal(got, ref)
+    assert len(got) == 152 and np.array_equal(got[:, 0], ref[:, 0])
+    if comm.size == 1:
+        assert np.array_equal(got, ref)
+    else:
+        assert np.abs(got - ref).max() < 1e-9

@@ -1,6 +1,9 @@
 """Volume-averaged Navier-Stokes: manufactured solutions with a non-uniform void fraction
 (models A and B), and momentum sources that must give known pressure gradients."""
 
+import gc
+import weakref
+
 import numpy as np
 import pytest
 import ufl
@@ -169,3 +172,20 @@ def test_void_fraction_time_derivative_drives_the_expected_outflow(comm, scheme)
         ux = u.x.array.reshape(-1, 2)[:, 0]
         expected = -(0.5 / (0.5 * (1 + s.t))) * X[:, 0] if on else 0.0 * X[:, 0]
         assert np.allclose(ux, expected, atol=1e-7)
+
+
+@pytest.mark.mpi
+def test_a_dropped_solver_is_freed_with_its_fields(comm):
+    """Nothing keeps a FluidSolver alive once its user drops it: its SNES held bound methods
+    of it, a cycle through PETSc's C object that petsc4py's limited-API build (0.11 wheel)
+    hides from the garbage collector, so every solver kept its MPI communicators until exit and
+    a long process ran out of them (the 0.11 leg's crash in one process)."""
+    tm = box(comm, [0.0, 0.0], [1.0, 1.0], 4)
+    bcs = {"xmin": ff.VelocityInlet(), "xmax": ff.Outlet(), "ymin": ff.NoSlip(),
+           "ymax": ff.NoSlip()}
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, ff.FluidParams(dt=0.1), bcs)
+    s.step()
+    refs = [weakref.ref(obj) for obj in (s, s.w, s.bc)]
+    del s
+    gc.collect()
+    assert [r() is None for r in refs] == [True] * 3
