@@ -7,7 +7,7 @@
 #   DEBIAN13_ROOT   where the root lives (default /var/cache/vansdem/debian13; about 1.6 GB)
 #   DEBIAN_MIRROR   the package mirror (default http://deb.debian.org/debian)
 #
-# The bind mounts (proc, sys, dev, dev/shm) are undone by a trap on exit, and a root is only
+# The bind mounts (proc, sys, dev, dev/pts, dev/shm) are undone by a trap on exit, and a root is only
 # ever deleted (when a first debootstrap broke off) after checking that nothing is mounted in it.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
@@ -65,7 +65,7 @@ if [ ! -f "$ROOT/.vansdem-root" ]; then
 fi
 
 cp /etc/resolv.conf "$ROOT/etc/resolv.conf"
-for m in proc sys dev dev/shm; do
+for m in proc sys dev dev/pts dev/shm; do
   mkdir -p "$ROOT/$m"
   mount --bind "/$m" "$ROOT/$m"
 done

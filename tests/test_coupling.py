@@ -141,14 +141,16 @@ def _alpha_steps(comm, deposit, steps):
 
 @pytest.mark.mpi
 def test_linear_deposit_moves_the_void_fraction_continuously(comm):
-    """With the ``linear`` load α_f changes in one step by O(step / cell): halving the step
-    halves the largest nodal change (ratio 0.5, measured 0.50); with the ``cell`` load a centre
-    crossing a face moves α_f by a finite amount however small the step (ratio 1.00), which
-    enters ∂α_f/∂t as a pulse of 1/Δt.  Both keep the particle's volume to the CG tolerance, on
+    """With the ``linear`` load α_f changes in one step by O(step / cell): a quarter of the
+    step gives a quarter of the largest nodal change once the step resolves the steepest
+    stretch of the piecewise-linear map from position to α_f, more before (measured 0.29 on
+    Debian 12's mesh, 0.31 on Debian 13's: gmsh 4.8 and 4.13 mesh the box differently); with
+    the ``cell`` load a centre crossing a face moves α_f by a finite amount however small the
+    step (ratio 1.00), which enters ∂α_f/∂t as a pulse of 1/Δt.  Both keep the particle's volume to the CG tolerance, on
     1 and on 2 ranks (ghost nodes added to their owners)."""
-    for deposit, lo, hi in (("linear", 0.4, 0.6), ("cell", 0.85, 1.15)):
+    for deposit, lo, hi in (("linear", 0.2, 0.35), ("cell", 0.85, 1.15)):
         j1, e1 = _alpha_steps(comm, deposit, 60)
-        j2, e2 = _alpha_steps(comm, deposit, 120)
+        j2, e2 = _alpha_steps(comm, deposit, 240)
         assert lo < j2 / j1 < hi, (deposit, j1, j2)
         assert max(e1, e2) < 1e-8
 
@@ -254,7 +256,7 @@ def test_particles_that_stay_in_their_cell_are_searched_nowhere(comm):
 def test_sample_point_void_fraction_is_the_point_by_point_count(comm):
     """The sample-point α_p, with its shortcut for spheres wholly inside their centre's cell,
     equals a plain count: each lattice point tree-searched, a particle's volume split over the
-    cells by the share of its points found there.  Spheres of 0.4-2.4 mm in cells of about
+    cells by the share of its points found there.  Spheres of 0.2-2.4 mm in cells of about
     3.3 mm, so that many straddle faces (and, on 2 ranks, the rank boundary) and some stick
     out of the box; to round-off, on 1 and 2 ranks (where each rank holds the particles in its
     cells and ghost copies of the others')."""
@@ -263,7 +265,7 @@ def test_sample_point_void_fraction_is_the_point_by_point_count(comm):
     vf = VoidFraction(tm.mesh, loc, method="sample-points", points_per_axis=4)
     rng = np.random.default_rng(7)
     x = rng.uniform([0.0005] * 3, [0.0195, 0.0195, 0.0395], (400, 3))
-    r = rng.uniform(2e-4, 1.2e-3, len(x))
+    r = rng.uniform(1e-4, 1.2e-3, len(x))
     ps = ParticleSet()
     ps.add(x, r, RHO_P)
     dem = DEMSolver(ps, _materials(), pair_contacts=False)
