@@ -217,7 +217,8 @@ def test_p1_fields_at_the_centres_from_barycentric_coordinates_equal_function_ev
 def test_particles_that_stay_in_their_cell_are_searched_nowhere(comm):
     """Each rank locates the points it holds (the particles in its cells): after the first
     location a point still in its cell, or in a cell sharing a vertex with it, goes through no
-    tree; points that moved further are searched, and agree with a fresh search."""
+    tree; points that moved further are searched, and agree with a fresh search; a point with
+    no cell on this rank is searched only where an owned cell touches its voxel."""
     tm = _box(comm)
     loc = Locator(tm.mesh)
     rng = np.random.default_rng(3)
@@ -245,7 +246,8 @@ def test_particles_that_stay_in_their_cell_are_searched_nowhere(comm):
     far = np.flatnonzero((x[:, 0] < 0.0065) & (cells >= 0))[:10]
     x[far, 0] += 0.012
     hits0, first = loc.neighbour_hits, loc.searches
-    gone = int(np.count_nonzero(cells < 0))  # left this rank's cells above: searched again
+    # left this rank's cells above: searched again, unless no owned cell touches its voxel
+    gone = int(np.count_nonzero((cells < 0) & (loc.hint(x) >= 0)))
     cells = loc.update(x, cells)
     assert loc.searches - first == len(far) + gone
     assert loc.neighbour_hits == hits0
