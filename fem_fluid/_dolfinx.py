@@ -12,6 +12,13 @@ that needs DOLFINx imports it from here.
 
 from __future__ import annotations
 
+import os
+
+# PT-Scotch partitions with several threads by default and then cuts the same mesh differently
+# from one load to the next (Debian 12's and 13's DOLFINx use it): one thread makes a partition,
+# and with it a parallel run, repeatable
+os.environ.setdefault("SCOTCH_PTHREAD_NUMBER", "1")
+
 try:  # the 0.11 wheel orders its MPI ahead of the compiled bindings
     import dolfinx_solver  # noqa: F401
 except ImportError:

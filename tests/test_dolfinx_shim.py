@@ -120,6 +120,23 @@ def test_a_form_may_mix_the_whole_boundary_with_tagged_parts(msh):
         dx.form(1.0 * ds(1) + 1.0 * other(2))
 
 
+@pytest.mark.mpi
+def test_the_same_mesh_is_partitioned_the_same_way_every_time(comm):
+    """Two loads of one gmsh mesh give each rank the same cells (PT-Scotch with one thread;
+    with its default threads Debian 12's DOLFINx cut the box differently from load to load)."""
+    from meshes import generators
+
+    def owned_midpoints():
+        msh = generators.load("closed-box", comm, lx=0.02, ly=0.02, lz=0.04, level=0).mesh
+        n = msh.topology.index_map(msh.topology.dim).size_local
+        mid = dx.dolfinx.mesh.compute_midpoints(msh, msh.topology.dim, np.arange(n, dtype=np.int32))
+        return mid[np.lexsort(mid.T)]
+
+    first = owned_midpoints()
+    for _ in range(2):
+        assert np.array_equal(owned_midpoints(), first)
+
+
 def test_petsc_vec_shares_memory_with_the_function(msh):
     Q = dx.functionspace(msh, dx.element("Lagrange", msh, 1))
     f = fem.Function(Q)
