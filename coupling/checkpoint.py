@@ -12,6 +12,7 @@ from __future__ import annotations
 import glob
 import json
 import os
+import zipfile
 
 import numpy as np
 
@@ -47,6 +48,9 @@ def save(directory: str, cm, inserters, step: int, extra: dict | None = None) ->
         if old is not None and old["step"] != step:
             for f in glob.glob(os.path.join(directory, f"*_s{old['step']:08d}*.npz")):
                 os.unlink(f)
+        # no rank writes here now: a temporary file is one a killed writer left behind
+        for f in glob.glob(os.path.join(directory, ".tmp-*")):
+            os.unlink(f)
     comm.barrier()
 
 
@@ -78,9 +82,17 @@ def load(directory: str, cm, inserters) -> dict:
         raise CouplingError(f"restart = {directory!r}: {len(man['inserters'])} inserters saved, "
                             f"the scene has {len(inserters)}")
     step = man["step"]
-    load_checkpoint(os.path.join(directory, _dem_file(step, comm)), cm.dem)
-    with np.load(os.path.join(directory, f"fluid_s{step:08d}_r{comm.rank:04d}.npz")) as d:
-        arrays = {k: d[k] for k in d.files}
+    dem_path = os.path.join(directory, _dem_file(step, comm))
+    fluid_path = os.path.join(directory, f"fluid_s{step:08d}_r{comm.rank:04d}.npz")
+    try:
+        load_checkpoint(dem_path, cm.dem)
+        with np.load(fluid_path) as d:
+            arrays = {k: d[k] for k in d.files}
+    except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile) as e:
+        # a file missing, truncated (a kill during a copy) or of another kind
+        raise CouplingError(f"restart = {directory!r}: {MANIFEST} names step {step}, but its "
+                            f"files cannot be read ({type(e).__name__}: {e}); restart from "
+                            "another checkpoint or start over") from None
     cm.fluid.restore({k: v for k, v in arrays.items() if not k.startswith("mgr_")})
     cm.restore({k[4:]: v for k, v in arrays.items() if k.startswith("mgr_")})
     for ins, st in zip(inserters, man["inserters"]):

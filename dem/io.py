@@ -26,6 +26,9 @@ def write_atomic(path: str, write) -> None:
             write(f)
             f.flush()
             os.fsync(f.fileno())
+        mask = os.umask(0)  # mkstemp's 0600 would stay on the result: the user's umask instead
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

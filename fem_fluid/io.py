@@ -6,6 +6,8 @@ import json
 import os
 import tempfile
 
+import numpy as np
+
 from . import _dolfinx as dx
 
 
@@ -54,6 +56,14 @@ class FieldOutput:
         self._w.close()
 
 
+def file_mode() -> int:
+    """The mode a new file gets under the user's umask (``mkstemp`` makes its files 0600, which
+    would stay on the results after the rename)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def write_atomic(path: str, text: str) -> None:
     """Write ``text`` to ``path`` so that a crash leaves either the old or the new file whole."""
     d = os.path.dirname(os.path.abspath(path))
@@ -64,6 +74,7 @@ def write_atomic(path: str, text: str) -> None:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, file_mode())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -71,5 +82,24 @@ def write_atomic(path: str, text: str) -> None:
         raise
 
 
+def strict_json(value):
+    """``value`` with what JSON cannot hold made JSON: NaN and ±inf become null (Python's json
+    would write NaN/Infinity, which no strict reader takes), numpy scalars and arrays plain
+    numbers and lists."""
+    if isinstance(value, dict):
+        return {str(k): strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return strict_json(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    return value
+
+
 def write_json_atomic(path: str, data) -> None:
-    write_atomic(path, json.dumps(data, indent=2, sort_keys=False, default=float) + "\n")
+    write_atomic(path, json.dumps(strict_json(data), indent=2, allow_nan=False) + "\n")

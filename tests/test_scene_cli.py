@@ -4,6 +4,7 @@ and an end-to-end run of the default scene at a coarse level."""
 import json
 import os
 
+import numpy as np
 import pytest
 
 from coupling import cli
@@ -192,6 +193,56 @@ def test_a_coupled_run_restarts_from_its_checkpoint_bitwise(tmp_path):
     last = sorted(os.listdir(os.path.join(b, "particles")))[-1]
     assert (open(os.path.join(a, "particles", last)).read()
             == open(os.path.join(b, "particles", last)).read())
+
+
+def test_results_are_strict_json_with_the_users_umask_and_broken_checkpoints_are_named(
+        tmp_path, capsys):
+    """summary.json is strict JSON and results take the user's umask (mkstemp's 0600 did not
+    stay); a temporary file a killed writer left in the checkpoint folder goes at the next
+    checkpoint; a restart whose checkpoint files are truncated or missing exits 2 naming it."""
+    text = open(os.path.join(ROOT, "scenes", "settling_sphere.toml")).read()
+    text = text.replace("end_time = 0.1", "end_time = 0.02\ncheckpoint_interval = 0.01")
+    scene = write(str(tmp_path), text, "s.toml")
+    later = write(str(tmp_path), text.replace("end_time = 0.02", "end_time = 0.03"), "l.toml")
+    a = str(tmp_path / "a")
+    old = os.umask(0o027)
+    try:
+        assert cli.main(["run", scene, "-o", a]) == 0
+    finally:
+        os.umask(old)
+
+    def refuse(constant):
+        raise ValueError(f"not strict JSON: {constant}")
+
+    json.loads(open(os.path.join(a, "summary.json")).read(), parse_constant=refuse)
+    for f in ("summary.json", "history.csv", "checkpoint/checkpoint.json"):
+        assert os.stat(os.path.join(a, f)).st_mode & 0o777 == 0o640, f
+    ck = os.path.join(a, "checkpoint")
+    stale = os.path.join(ck, ".tmp-abc123dem_s00000020.npz")
+    open(stale, "w").write("half a checkpoint")
+    assert cli.main(["run", later, "-o", a, "--restart", ck]) == 0
+    assert not os.path.exists(stale)
+    step = json.load(open(os.path.join(ck, "checkpoint.json")))["step"]
+    dem_file = os.path.join(ck, f"dem_s{step:08d}.npz")
+    data = open(dem_file, "rb").read()
+    open(dem_file, "wb").write(data[: len(data) // 2])
+    capsys.readouterr()
+    assert cli.main(["run", later, "-o", str(tmp_path / "b"), "--restart", ck]) == 2
+    err = capsys.readouterr().err.strip()
+    assert ck in err and f"step {step}" in err and "cannot be read" in err and "\n" not in err
+    open(dem_file, "wb").write(data)
+    os.unlink(os.path.join(ck, f"fluid_s{step:08d}_r0000.npz"))
+    assert cli.main(["run", later, "-o", str(tmp_path / "c"), "--restart", ck]) == 2
+    assert "cannot be read" in capsys.readouterr().err
+
+
+def test_strict_json_turns_what_json_cannot_hold_into_null():
+    from fem_fluid.io import strict_json
+
+    got = strict_json({"a": float("nan"), "b": [np.inf, np.float64(2.5), np.int64(3)],
+                       "c": np.array([1.0, -np.inf]), "d": np.bool_(True), "e": "x"})
+    assert got == {"a": None, "b": [None, 2.5, 3], "c": [1.0, None], "d": True, "e": "x"}
+    assert json.dumps(got, allow_nan=False)
 
 
 def test_particles_inserted_at_the_inlet_leave_through_the_outlet(tmp_path):
