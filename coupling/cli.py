@@ -5,13 +5,30 @@
     vansdem report RUN_DIR [--overlay RUN_DIR] [-o REPORT_DIR]   (FPP device runs)
     vansdem sweep SWEEP.toml [-o OUTPUT_DIR]   (the cases of a table, resumable, one report)
 
-Bad input exits with code 2 and one line naming the key, the value and what is allowed.
+Bad input exits with code 2 and one line naming the key, the value and what is allowed; a
+diverged solve with 3; SIGINT and SIGTERM end the run cleanly after its current step (output,
+summary with ``"status": "interrupted"``, a checkpoint for a coupled scene) with 130 and 143.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import traceback
+
+
+def _fail(comm, code: int, message: str) -> int:
+    """Report an error and end with ``code``.  Under MPI the error may be one rank's alone while
+    the others wait in a collective call, so every rank that has it says so and the job is
+    aborted (its exit code is then the MPI launcher's, ``code`` where it passes it on)."""
+    if comm.size == 1 or comm.rank == 0:
+        print(f"vansdem: {message}", file=sys.stderr, flush=True)
+    else:
+        print(f"vansdem: [rank {comm.rank}] {message}", file=sys.stderr, flush=True)
+    if comm.size > 1:
+        comm.Abort(code)
+    return code
 
 
 def _run(args) -> int:
@@ -22,21 +39,38 @@ def _run(args) -> int:
     from dem.errors import DEMError
 
     from .errors import CouplingError
+    from .interrupt import Interrupted
     from .run import run_scene
     from .scene import load_scene
 
     comm = dx.MPI.COMM_WORLD
     try:
-        sc = load_scene(args.scene)
-        summary = run_scene(sc, output_dir=args.output, comm=comm, restart=args.restart)
+        sc = load_scene(args.scene)  # the same on every rank: no abort needed
     except (CouplingError, MeshError, DEMError) as e:
         if comm.rank == 0:
             print(f"vansdem: scene error: {e}", file=sys.stderr)
         return 2
-    except FluidError as e:
+    try:
+        summary = run_scene(sc, output_dir=args.output, comm=comm, restart=args.restart)
+    except Interrupted as e:  # every rank stopped after the same step
         if comm.rank == 0:
-            print(f"vansdem: fluid solver error: {e}", file=sys.stderr)
-        return 3
+            ck = os.path.join(args.output or sc.output_dir, "checkpoint")
+            again = (f"; continue with --restart {ck}" if sc.particles is not None else "")
+            print(f"vansdem: {e}: history, fields and summary.json written{again}",
+                  file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:  # a second Ctrl-C: no clean end
+        return _fail(comm, 130, "interrupted twice: stopped at once (no final output)")
+    except (CouplingError, MeshError, DEMError) as e:
+        return _fail(comm, 2, f"scene error: {e}")
+    except FluidError as e:
+        return _fail(comm, 3, f"fluid solver error: {e}")
+    except Exception:
+        if comm.size > 1:  # one rank's bug must not leave the others waiting forever
+            traceback.print_exc()
+            sys.stderr.flush()
+            comm.Abort(1)
+        raise
     if comm.rank == 0:
         keys = [k for k in ("cD", "cL", "dp", "cD_max", "cL_max", "St", "particles", "vz_mean",
                             "momentum_balance") if summary.get(k) is not None]

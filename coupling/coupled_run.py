@@ -15,11 +15,13 @@ from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet, Wa
 from dem.insertion import Box, Disk, Inserter
 from dem.io import save_records, write_vtk
 from dem.walls import read_gmsh
+from fem_fluid import FluidError
 from fem_fluid import _dolfinx as dx
 from fem_fluid.io import FieldOutput, write_json_atomic
 from meshes import generators
 
 from . import checkpoint
+from .interrupt import Interrupted, StopSignals, signal_name
 from .manager import CouplingManager
 from .scene import Scene, SceneError
 
@@ -171,7 +173,7 @@ def _read_history(path: str, t_max: float, comm) -> list:
         rows = []
         if os.path.exists(path):
             with open(path) as f:
-                rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+                rows = [{k: float(v) for k, v in r.items() if v} for r in csv.DictReader(f)]
             rows = [r for r in rows if r["t"] <= t_max * (1 + 1e-12)]
     return comm.bcast(rows, root=0)
 
@@ -259,15 +261,17 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
                  if sc.scene.output_interval > 0 else 0)
     frame = 0
 
+    hist_path = os.path.join(out, "history.csv")
+
     def write(t):
         nonlocal frame
         fields.write(t)
+        recorder.flush(hist_path, comm)
         every = cm.gathered_particles()
         if comm.rank == 0:
             write_vtk(os.path.join(pdir, f"particles_{frame:05d}.vtk"), every)
         frame += 1
 
-    hist_path = os.path.join(out, "history.csv")
     ck_dir = os.path.join(out, "checkpoint")
     ck_every = (max(1, int(round(sc.scene.checkpoint_interval / dt_f)))
                 if sc.scene.checkpoint_interval > 0 else 0)
@@ -275,7 +279,7 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     if restart:
         man = checkpoint.load(restart, cm, inserters)
         first, frame = man["step"] + 1, man["frame"]
-        recorder.rows = _read_history(os.path.join(restart, "history.csv"), man["t"], comm)
+        recorder.restart(_read_history(os.path.join(restart, "history.csv"), man["t"], comm))
         say(f"[vansdem] restarted from {restart} at step {man['step']} (t = {man['t']:.6g})")
     else:
         cm.initialise()
@@ -298,40 +302,75 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         write(dem.t)
     last = loop0 = time.perf_counter()
     above = 0  # consecutive steps with the exchange amplifying (a dense start may expand)
-    for n in range(first, n_steps + 1):
-        for ins in inserters:  # split over ranks: each inserts the same, then keeps its own
-            near = cm.particles_near(*ins.reach(dt_f)) if comm.size > 1 else None
-            ins.insert(dem.particles, dt_f, existing=near)
-        its = cm.step(dt_f)
-        above = above + 1 if cm.last_exchange_amplification > AMPLIFICATION_WARN else 0
-        if above == AMPLIFYING_STEPS:
-            say(f"[vansdem] warning: t = {dem.t:.5g}: for {above} fluid steps the explicit "
-                "fluid-particle exchange has amplified a velocity disturbance by "
-                f"{cm.last_exchange_amplification:.3g} (> {AMPLIFICATION_WARN}) per step at "
-                "the median particle (a dense bed whose particles relax within a step; "
-                "coupling.manager.exchange_amplification): the pressure and the bed oscillate; "
-                "set coupling.exchange = 'continuity', or use a fluid.dt below the "
-                "particles' relaxation time (history.csv: exchange_amplification)")
-        row = recorder.record(cm.fluid.t if not fl.params.steady else dem.t)  # kept in .rows
-        row.update({"t": dem.t, **_particle_columns(dem, cm)})
-        if out_every and n % out_every == 0:
-            write(dem.t)
-        if ck_every and n % ck_every == 0:
+    n = first - 1  # fluid steps finished
+    try:
+        with StopSignals(comm) as stop:
+            for n in range(first, n_steps + 1):
+                for ins in inserters:  # split over ranks: each inserts the same, keeps its own
+                    near = cm.particles_near(*ins.reach(dt_f)) if comm.size > 1 else None
+                    ins.insert(dem.particles, dt_f, existing=near)
+                try:
+                    its = cm.step(dt_f)
+                except BaseException:
+                    n -= 1  # the state is that of the step before
+                    raise
+                above = above + 1 if cm.last_exchange_amplification > AMPLIFICATION_WARN else 0
+                if above == AMPLIFYING_STEPS:
+                    say(f"[vansdem] warning: t = {dem.t:.5g}: for {above} fluid steps the "
+                        "explicit fluid-particle exchange has amplified a velocity disturbance "
+                        f"by {cm.last_exchange_amplification:.3g} (> {AMPLIFICATION_WARN}) per "
+                        "step at the median particle (a dense bed whose particles relax within "
+                        "a step; coupling.manager.exchange_amplification): the pressure and the "
+                        "bed oscillate; set coupling.exchange = 'continuity', or use a fluid.dt "
+                        "below the particles' relaxation time (history.csv: "
+                        "exchange_amplification)")
+                row = recorder.record(cm.fluid.t if not fl.params.steady else dem.t)
+                row.update({"t": dem.t, **_particle_columns(dem, cm)})
+                if out_every and n % out_every == 0:
+                    write(dem.t)
+                if ck_every and n % ck_every == 0:
+                    recorder.write(os.path.join(ck_dir, "history.csv"), comm)
+                    checkpoint.save(ck_dir, cm, inserters, n, extra={"frame": frame})
+                now = time.perf_counter()
+                if now - last >= sc.scene.progress_interval or n == n_steps:
+                    el = now - wall0
+                    eta = (now - loop0) / (n - first + 1) * (n_steps - n)  # this loop's steps
+                    say(f"[vansdem] step {n}/{n_steps} t = {dem.t:.5g}: {its} Newton its, "
+                        f"{row['particles']} particles, mean v_z {row['vz_mean']:.4g} m/s"
+                        f" | elapsed {el:.0f} s, ETA {eta:.0f} s")
+                    sys.stdout.flush()
+                    last = now
+                stop.check()
+    except Interrupted as e:
+        summary.update({"status": "interrupted", "signal": signal_name(e.signum)})
+        if n >= first and not (out_every and n % out_every == 0):
+            write(dem.t)  # the state it stopped at
+        if n >= first and not (ck_every and n % ck_every == 0):  # one to restart from
             recorder.write(os.path.join(ck_dir, "history.csv"), comm)
             checkpoint.save(ck_dir, cm, inserters, n, extra={"frame": frame})
-        now = time.perf_counter()
-        if now - last >= sc.scene.progress_interval or n == n_steps:
-            el = now - wall0
-            eta = (now - loop0) / (n - first + 1) * (n_steps - n)  # the steps of this loop only
-            say(f"[vansdem] step {n}/{n_steps} t = {dem.t:.5g}: {its} Newton its, "
-                f"{row['particles']} particles, mean v_z {row['vz_mean']:.4g} m/s"
-                f" | elapsed {el:.0f} s, ETA {eta:.0f} s")
-            sys.stdout.flush()
-            last = now
+        summary["checkpoint"] = os.path.abspath(ck_dir)
+        _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, n, dt_f, summary,
+                           wall0, fl)
+        raise
+    except FluidError as e:
+        summary.update({"status": "diverged", "reason": str(e)})
+        _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, n, dt_f, summary,
+                           wall0, fl)
+        raise
     if not out_every or n_steps % out_every:
         write(dem.t)
+    summary["status"] = "finished"
+    return _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, n_steps, dt_f,
+                              summary, wall0, fl)
+
+
+def _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, steps, dt_f, summary,
+                       wall0, fl) -> dict:
+    """What every end of a coupled run writes (collective): the last history rows, the impact
+    records, the manager's and the fluid's counters, ``summary.json``."""
+    comm, dem = cm.comm, cm.dem
     fields.close()
-    recorder.write(hist_path, comm)
+    recorder.flush(hist_path, comm)
     impacts = os.path.join(out, "impacts.npz")
     records = cm.gathered_records()
     if comm.rank == 0:
@@ -343,11 +382,12 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     st = cm.fluid.stats
     summary.update({"newton_iterations": st.newton_iterations,
                     "jacobian_retries": st.jacobian_retries, "step_halvings": st.step_halvings})
-    summary.update({"steps": n_steps, "end_time": dem.t, "sub_steps": N, "dt_particles": dt_p,
+    summary.update({"steps": steps, "end_time": dem.t, "sub_steps": N, "dt_particles": dt_p,
                     "inserted": sum(i.inserted for i in inserters),
                     "insertion_missed": sum(i.missed for i in inserters),
                     "wall_total_s": time.perf_counter() - wall0,
-                    "fields": os.path.abspath(fields.filename), "particles_dir": os.path.abspath(pdir),
+                    "fields": os.path.abspath(fields.filename),
+                    "particles_dir": os.path.abspath(os.path.join(out, "particles")),
                     "history": os.path.abspath(hist_path), "impacts_file": os.path.abspath(impacts)})
     if comm.rank == 0:
         write_json_atomic(os.path.join(out, "summary.json"), summary)

@@ -15,12 +15,14 @@ import time
 import numpy as np
 
 import fem_fluid
+from fem_fluid import FluidError
 from fem_fluid import _dolfinx as dx
 from fem_fluid.io import FieldOutput, write_atomic, write_json_atomic
 from fem_fluid.probe import PointProbe, SectionProbe
 from meshes import generators
 from meshes.load import from_msh
 
+from .interrupt import Interrupted, StopSignals, signal_name
 from .postprocess import strouhal
 from .scene import Scene, SceneError, check_tags
 
@@ -33,7 +35,9 @@ def build_mesh(sc: Scene, comm):
 
 
 class _Recorder:
-    """Force and probe time series, written as CSV at the end (and at each output)."""
+    """Force and probe time series as CSV: appended at each output (:meth:`flush`), so an
+    interrupted or killed run keeps its rows up to the last output, and written whole into a
+    checkpoint (:meth:`write`)."""
 
     def __init__(self, sc: Scene, solver, tm, comm):
         self.sc, self.solver, self.tm = sc, solver, tm
@@ -50,6 +54,14 @@ class _Recorder:
             except ValueError as e:
                 raise SceneError(f"fluid.probes.sections[{i}]: {e}") from None
         self.rows: list[dict] = []
+        self._flushed = 0  # rows in the streamed file
+        self._columns: list[str] | None = None  # its header
+
+    def restart(self, rows: list[dict]) -> None:
+        """Continue from the rows of a checkpoint: the next flush rewrites the file with them
+        (dropping what a run past the checkpoint had appended)."""
+        self.rows = rows
+        self._flushed, self._columns = 0, None
 
     def record(self, t: float) -> dict:
         row = {"t": t}
@@ -91,16 +103,38 @@ class _Recorder:
         self.rows.append(row)
         return row
 
+    @staticmethod
+    def _csv(rows, columns, header: bool) -> str:
+        buf = _io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=columns)
+        if header:
+            w.writeheader()
+        for r in rows:
+            w.writerow({k: f"{v:.12g}" for k, v in r.items()})
+        return buf.getvalue()
+
     def write(self, path: str, comm) -> None:
+        """All rows into ``path``, atomically (rank 0)."""
         if comm.rank != 0 or not self.rows:
             return
-        buf = _io.StringIO()
         columns = list(dict.fromkeys(k for r in self.rows for k in r))  # a row may add some
-        w = csv.DictWriter(buf, fieldnames=columns)
-        w.writeheader()
-        for r in self.rows:
-            w.writerow({k: f"{v:.12g}" for k, v in r.items()})
-        write_atomic(path, buf.getvalue())
+        write_atomic(path, self._csv(self.rows, columns, True))
+
+    def flush(self, path: str, comm) -> None:
+        """Append the rows recorded since the last flush to ``path`` (rank 0); the whole file
+        is rewritten, atomically, when it is new or a row brings a column."""
+        if comm.rank != 0 or len(self.rows) == self._flushed:
+            return
+        columns = list(dict.fromkeys(k for r in self.rows for k in r))
+        if columns != self._columns or not os.path.exists(path):
+            self.write(path, comm)
+            self._columns = columns
+        else:
+            with open(path, "a") as f:
+                f.write(self._csv(self.rows[self._flushed:], columns, False))
+                f.flush()
+                os.fsync(f.fileno())
+        self._flushed = len(self.rows)
 
 
 def share_cores(comm, groups: int = 1) -> int:
@@ -163,56 +197,89 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
                      "element": fl.params.element, "preset": solver.preset,
                      "wall_mesh_s": t_mesh, "wall_setup_s": solver.setup_s}
 
-    if fl.params.steady:
-        its = solver.solve_steady()
-        fields.write(0.0)
-        row = rec.record(0.0)
-        say(f"[vansdem] steady solve: {its} Newton iterations, {solver.stats.wall_s:.2f} s")
-        summary.update({k: v for k, v in row.items() if k != "t"})
-    else:
-        end = sc.scene.end_time
-        dt = fl.params.dt
-        n_steps = int(round(end / dt))
-        out_every = max(1, int(round(sc.scene.output_interval / dt))) if sc.scene.output_interval > 0 else 0
-        fields.write(0.0)
-        last_print = time.perf_counter()
-        for n in range(1, n_steps + 1):
-            its = solver.step(dt)
-            row = rec.record(solver.t)
-            if out_every and n % out_every == 0:
+    hist = os.path.join(out, "history.csv")
+    summary["status"] = "finished"
+    done = 0  # transient steps finished
+    try:
+        if fl.params.steady:
+            its = solver.solve_steady()
+            fields.write(0.0)
+            row = rec.record(0.0)
+            say(f"[vansdem] steady solve: {its} Newton iterations, {solver.stats.wall_s:.2f} s")
+            summary.update({k: v for k, v in row.items() if k != "t"})
+        else:
+            end = sc.scene.end_time
+            dt = fl.params.dt
+            n_steps = int(round(end / dt))
+            out_every = (max(1, int(round(sc.scene.output_interval / dt)))
+                         if sc.scene.output_interval > 0 else 0)
+            fields.write(0.0)
+            last_print = time.perf_counter()
+            with StopSignals(comm) as stop:
+                for n in range(1, n_steps + 1):
+                    its = solver.step(dt)
+                    done = n
+                    row = rec.record(solver.t)
+                    if out_every and n % out_every == 0:
+                        fields.write(solver.t)
+                        rec.flush(hist, comm)
+                    now = time.perf_counter()
+                    if now - last_print >= sc.scene.progress_interval or n == n_steps:
+                        el = now - wall0
+                        eta = el / n * (n_steps - n)
+                        extra = "".join(f", {k} {row[k]:.5g}" for k in ("cD", "cL") if k in row)
+                        say(f"[vansdem] step {n}/{n_steps} t = {solver.t:.5g}: {its} Newton "
+                            f"its{extra} | elapsed {el:.0f} s, ETA {eta:.0f} s")
+                        sys.stdout.flush()
+                        last_print = now
+                    stop.check()
+            if not out_every or n_steps % out_every:
                 fields.write(solver.t)
-            now = time.perf_counter()
-            if now - last_print >= sc.scene.progress_interval or n == n_steps:
-                el = now - wall0
-                eta = el / n * (n_steps - n)
-                extra = "".join(f", {k} {row[k]:.5g}" for k in ("cD", "cL") if k in row)
-                say(f"[vansdem] step {n}/{n_steps} t = {solver.t:.5g}: {its} Newton its{extra}"
-                    f" | elapsed {el:.0f} s, ETA {eta:.0f} s")
-                sys.stdout.flush()
-                last_print = now
-        if not out_every or n_steps % out_every:
-            fields.write(solver.t)
-        ts = {k: np.array([r[k] for r in rec.rows]) for k in rec.rows[0]}
-        summary["steps"] = n_steps
-        summary["end_time"] = solver.t
-        half = ts["t"] >= 0.5 * end
-        for k in ("cD", "cL", "dp"):
-            if k in ts:
-                summary[f"{k}_max"] = float(ts[k][half].max())
-                summary[f"{k}_min"] = float(ts[k][half].min())
-        if "cL" in ts and sc.fluid.forces is not None:
-            fs = sc.fluid.forces
-            summary["St"] = strouhal(ts["t"], ts["cL"], fs.length, fs.reference_velocity,
-                                     t_from=0.5 * end)
+            summary.update(_transient_summary(sc, rec.rows, end))
+            summary["steps"] = n_steps
+    except (Interrupted, FluidError) as e:
+        if isinstance(e, Interrupted):
+            summary.update({"status": "interrupted", "signal": signal_name(e.signum)})
+            if done and not (fl.params.steady or (out_every and done % out_every == 0)):
+                fields.write(solver.t)  # the state it stopped at
+        else:
+            summary.update({"status": "diverged", "reason": str(e)})
+        summary.update({"steps": done, "end_time": solver.t})
+        _close_fluid_run(solver, fields, rec, hist, summary, sc, comm, wall0, out)
+        raise
+    summary["end_time"] = solver.t
+    _close_fluid_run(solver, fields, rec, hist, summary, sc, comm, wall0, out)
+    return summary
+
+
+def _transient_summary(sc: Scene, rows: list[dict], end: float) -> dict:
+    """Extremes of the force coefficients and Δp over the second half, and the Strouhal
+    number."""
+    ts = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    out = {}
+    half = ts["t"] >= 0.5 * end
+    for k in ("cD", "cL", "dp"):
+        if k in ts:
+            out[f"{k}_max"] = float(ts[k][half].max())
+            out[f"{k}_min"] = float(ts[k][half].min())
+    if "cL" in ts and sc.fluid.forces is not None:
+        fs = sc.fluid.forces
+        out["St"] = strouhal(ts["t"], ts["cL"], fs.length, fs.reference_velocity,
+                             t_from=0.5 * end)
+    return out
+
+
+def _close_fluid_run(solver, fields, rec, hist, summary, sc, comm, wall0, out) -> None:
+    """What every end of a fluid run writes: the last history rows, the solver's counters and
+    wall times, the turbulence model's wall diagnostics, ``summary.json``."""
     fields.close()
-    rec.write(os.path.join(out, "history.csv"), comm)
+    rec.flush(hist, comm)
     st = solver.stats
     summary.update({"newton_iterations": st.newton_iterations,
                     "linear_iterations": st.linear_iterations, "solves": st.solves,
                     "jacobian_retries": st.jacobian_retries, "step_halvings": st.step_halvings,
                     "wall_solve_s": st.wall_s, "wall_total_s": time.perf_counter() - wall0,
-                    "fields": os.path.abspath(fields.filename),
-                    "history": os.path.abspath(os.path.join(out, "history.csv"))})
+                    "fields": os.path.abspath(fields.filename), "history": os.path.abspath(hist)})
     ke = solver.turbulence
     if ke is not None:
         names = [n for n, _, _ in solver.bc.wall_functions]
@@ -222,4 +289,3 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
                                    for i, (lo, m, hi) in ke.y_star().items()}})
     if comm.rank == 0:
         write_json_atomic(os.path.join(out, "summary.json"), summary)
-    return summary

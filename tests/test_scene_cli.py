@@ -236,6 +236,96 @@ def test_results_are_strict_json_with_the_users_umask_and_broken_checkpoints_are
     assert "cannot be read" in capsys.readouterr().err
 
 
+def _settling_long(folder):
+    """The settling sphere for 60 steps, output every 2, a checkpoint every 10."""
+    text = open(os.path.join(ROOT, "scenes", "settling_sphere.toml")).read()
+    text = text.replace("end_time = 0.1", "end_time = 0.12\ncheckpoint_interval = 0.02")
+    return write(str(folder), text.replace("output_interval = 0.02", "output_interval = 0.004"))
+
+
+def _rows(path):
+    with open(path) as f:
+        return sum(1 for _ in f) - 1
+
+
+@pytest.fixture(scope="module")
+def never_stopped(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("never_stopped")
+    scene = _settling_long(folder)
+    assert cli.main(["run", scene, "-o", str(folder / "out")]) == 0
+    return scene, str(folder / "out")
+
+
+@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM", "SIGKILL"])
+def test_an_interrupted_run_keeps_its_history_and_continues_to_the_same_end(
+        tmp_path, how, never_stopped):
+    """``vansdem run`` stopped mid-run: SIGINT and SIGTERM end it after the current step (exit
+    130 / 143, one line, no traceback) with its history, summary.json ("interrupted") and a
+    checkpoint of that step; SIGKILL leaves the history streamed up to its last output and the
+    last periodic checkpoint. ``--restart`` from either continues to the history of a run never
+    stopped, bitwise (one rank)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    scene, ref = never_stopped
+    out = str(tmp_path / "out")
+    env = {**os.environ, "PYTHONPATH": ROOT}
+    p = subprocess.Popen([sys.executable, "-m", "coupling", "run", scene, "-o", out], env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    hist = os.path.join(out, "history.csv")
+    deadline = time.time() + 120
+    while not (os.path.exists(hist) and _rows(hist) >= 24) and p.poll() is None:
+        assert time.time() < deadline
+        time.sleep(0.01)
+    assert p.poll() is None, "the run ended before it could be stopped"
+    p.send_signal(getattr(signal, how))
+    err = p.communicate(timeout=120)[1]
+    ck = os.path.join(out, "checkpoint")
+    step = json.load(open(os.path.join(ck, "checkpoint.json")))["step"]
+    if how == "SIGKILL":
+        assert p.returncode == -signal.SIGKILL and step % 10 == 0
+        assert _rows(hist) >= 24  # the rows up to the last output
+    else:
+        assert p.returncode == 128 + getattr(signal, how), err
+        assert "Traceback" not in err and err.strip().count("\n") == 0, err
+        assert how in err and "--restart" in err, err
+        s = json.load(open(os.path.join(out, "summary.json")))
+        assert s["status"] == "interrupted" and s["signal"] == how
+        assert s["coupling_steps"] == step == _rows(hist) < 60  # (no spin-up in this scene)
+    assert cli.main(["run", scene, "-o", out, "--restart", ck]) == 0
+    assert open(hist).read() == open(os.path.join(ref, "history.csv")).read()
+    a, b = (json.load(open(os.path.join(d, "summary.json"))) for d in (out, ref))
+    assert a["status"] == b["status"] == "finished" and a["vz_mean"] == b["vz_mean"]
+
+
+def test_an_error_on_one_rank_ends_every_rank(tmp_path):
+    """Under MPI an error that only one rank meets (the others wait in a collective call) ends
+    the whole job with the error's exit code and that rank's one-line message, instead of
+    leaving the other ranks spinning (``cli._fail`` aborts)."""
+    import shutil
+    import subprocess
+    import sys
+
+    here = os.path.dirname(sys.executable)  # the venv's own launcher (MPICH), else Debian's
+    mpirun = (os.path.join(here, "mpirun") if os.path.exists(os.path.join(here, "mpirun"))
+              else shutil.which("mpirun"))
+    code = ("import fem_fluid\n"
+            "from coupling import cli\n"
+            "from fem_fluid import _dolfinx as dx\n"
+            "comm = dx.MPI.COMM_WORLD\n"
+            "if comm.rank == 1:\n"
+            "    cli._fail(comm, 2, 'scene error: particles.insert[0].rate = -1: must be >= 0')\n"
+            "comm.barrier()\n")
+    env = {**os.environ, "PYTHONPATH": ROOT, "OMPI_ALLOW_RUN_AS_ROOT": "1",
+           "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+    p = subprocess.run([mpirun, "-n", "2", sys.executable, "-c", code], env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, (p.returncode, p.stderr[-2000:])
+    assert "vansdem: [rank 1] scene error: particles.insert[0].rate = -1" in p.stderr
+
+
 def test_strict_json_turns_what_json_cannot_hold_into_null():
     from fem_fluid.io import strict_json
 
