@@ -209,7 +209,7 @@ class DEMSolver:
         self._forces_current = False
 
     # --- storage that follows the particles ---------------------------------------------------------
-    _PER_ROW = ("F", "T", "wfeat", "whist", "winfo", "ended", "x_ref")  # arrays with a row a particle
+    _PER_ROW = ("F", "T", "wfeat", "whist", "winfo", "ended", "x_ref")  # a row per particle
 
     def _allocate(self, cap: int, keep: bool = True) -> None:
         """Per-particle arrays for ``cap`` rows.  With ``keep`` every row of the old arrays is

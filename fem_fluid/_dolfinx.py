@@ -40,7 +40,8 @@ from .errors import FluidError  # noqa: E402
 __all__ = [
     "MPI", "PETSc", "ScalarType", "VERSION", "HAS_ADIOS2",
     "cpp_mesh", "geometry_degree", "element", "mixed_element", "functionspace", "element_degree",
-    "form", "one_subdomain_data", "interpolation_points", "expression", "petsc_vec", "create_vector", "create_matrix",
+    "form", "one_subdomain_data", "interpolation_points", "expression", "petsc_vec",
+    "create_vector", "create_matrix",
     "assemble_matrix", "assemble_vector", "apply_lifting", "set_bc", "scatter_reverse_add",
     "bb_tree", "compute_collisions_points", "cell_dofs", "model_to_mesh", "field_writer",
 ]

@@ -7,8 +7,9 @@
 #   DEBIAN13_ROOT   where the root lives (default /var/cache/vansdem/debian13; about 1.6 GB)
 #   DEBIAN_MIRROR   the package mirror (default http://deb.debian.org/debian)
 #
-# The bind mounts (proc, sys, dev, dev/pts, dev/shm) are undone by a trap on exit, and a root is only
-# ever deleted (when a first debootstrap broke off) after checking that nothing is mounted in it.
+# The bind mounts (proc, sys, dev, dev/pts, dev/shm) are undone by a trap on exit, and a root is
+# only ever deleted (when a first debootstrap broke off) after checking that nothing is mounted
+# in it.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 ROOT=${DEBIAN13_ROOT:-/var/cache/vansdem/debian13}

@@ -146,8 +146,8 @@ def test_linear_deposit_moves_the_void_fraction_continuously(comm):
     stretch of the piecewise-linear map from position to α_f, more before (measured 0.29 on
     Debian 12's mesh, 0.31 on Debian 13's: gmsh 4.8 and 4.13 mesh the box differently); with
     the ``cell`` load a centre crossing a face moves α_f by a finite amount however small the
-    step (ratio 1.00), which enters ∂α_f/∂t as a pulse of 1/Δt.  Both keep the particle's volume to the CG tolerance, on
-    1 and on 2 ranks (ghost nodes added to their owners)."""
+    step (ratio 1.00), which enters ∂α_f/∂t as a pulse of 1/Δt.  Both keep the particle's
+    volume to the CG tolerance, on 1 and on 2 ranks (ghost nodes added to their owners)."""
     for deposit, lo, hi in (("linear", 0.2, 0.35), ("cell", 0.85, 1.15)):
         j1, e1 = _alpha_steps(comm, deposit, 60)
         j2, e2 = _alpha_steps(comm, deposit, 240)
