@@ -318,10 +318,13 @@ def test_an_error_on_one_rank_ends_every_rank(tmp_path):
             "if comm.rank == 1:\n"
             "    cli._fail(comm, 2, 'scene error: particles.insert[0].rate = -1: must be >= 0')\n"
             "comm.barrier()\n")
-    env = {**os.environ, "PYTHONPATH": ROOT, "OMPI_ALLOW_RUN_AS_ROOT": "1",
-           "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+    # not the MPI job's variables this process may have inherited (pytest-xdist's workers are
+    # started by an MPI process): with them the child mpirun fails at once, silently
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith(("OMPI_", "PMIX_", "OPAL_", "PRTE_", "PMI_", "HYDRA_"))}
+    env.update(PYTHONPATH=ROOT, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
     p = subprocess.run([mpirun, "-n", "2", sys.executable, "-c", code], env=env,
-                       capture_output=True, text=True, timeout=120)
+                       stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, (p.returncode, p.stderr[-2000:])
     assert "vansdem: [rank 1] scene error: particles.insert[0].rate = -1" in p.stderr
 
