@@ -13,7 +13,6 @@ summary with ``"status": "interrupted"``, a checkpoint for a coupled scene) with
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import traceback
 
@@ -54,13 +53,12 @@ def _run(args) -> int:
         summary = run_scene(sc, output_dir=args.output, comm=comm, restart=args.restart)
     except Interrupted as e:  # every rank stopped after the same step
         if comm.rank == 0:
-            ck = os.path.join(args.output or sc.output_dir, "checkpoint")
-            again = (f"; continue with --restart {ck}" if sc.particles is not None else "")
+            again = f"; continue with --restart {e.checkpoint}" if e.checkpoint else ""
             print(f"vansdem: {e}: history, fields and summary.json written{again}",
                   file=sys.stderr)
         return e.exit_code
-    except KeyboardInterrupt:  # a second Ctrl-C: no clean end
-        return _fail(comm, 130, "interrupted twice: stopped at once (no final output)")
+    except KeyboardInterrupt:  # before the time loop, or a second Ctrl-C: no clean end
+        return _fail(comm, 130, "interrupted: stopped at once (no summary written)")
     except (CouplingError, MeshError, DEMError) as e:
         return _fail(comm, 2, f"scene error: {e}")
     except FluidError as e:

@@ -276,35 +276,41 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     ck_every = (max(1, int(round(sc.scene.checkpoint_interval / dt_f)))
                 if sc.scene.checkpoint_interval > 0 else 0)
     first = 1
-    if restart:
-        man = checkpoint.load(restart, cm, inserters)
-        first, frame = man["step"] + 1, man["frame"]
-        recorder.restart(_read_history(os.path.join(restart, "history.csv"), man["t"], comm))
-        say(f"[vansdem] restarted from {restart} at step {man['step']} (t = {man['t']:.6g})")
-    else:
-        cm.initialise()
-        last = time.perf_counter()
-
-        def progress(i, n):
-            nonlocal last
-            # the monitors from t = 0 (the seed's Fig. 8 starts there): whether the flow is
-            # stationary when the particles start is read off this part of the history
-            recorder.record(cm.fluid.t).update(_particle_columns(dem, cm))
-            now = time.perf_counter()
-            if now - last >= sc.scene.progress_interval or i == n:
-                el = now - wall0
-                say(f"[vansdem] fluid spin-up {i}/{n} t = {cm.fluid.t:.5g} | elapsed {el:.0f} s")
-                last = now
-
-        t_spin = time.perf_counter()
-        summary["spinup_steps"] = cm.spin_up(progress)
-        summary["wall_spinup_s"] = time.perf_counter() - t_spin  # part of wall_coupled_s.fluid
-        write(dem.t)
-    last = loop0 = time.perf_counter()
-    above = 0  # consecutive steps with the exchange amplifying (a dense start may expand)
-    n = first - 1  # fluid steps finished
+    n = 0  # fluid steps finished
+    stop = StopSignals(comm)
     try:
-        with StopSignals(comm) as stop:
+        with stop:
+            if restart:
+                man = checkpoint.load(restart, cm, inserters)
+                first, frame = man["step"] + 1, man["frame"]
+                n = first - 1
+                recorder.restart(_read_history(os.path.join(restart, "history.csv"), man["t"],
+                                               comm))
+                say(f"[vansdem] restarted from {restart} at step {man['step']} "
+                    f"(t = {man['t']:.6g})")
+            else:
+                cm.initialise()
+                last = time.perf_counter()
+
+                def progress(i, total):
+                    nonlocal last
+                    # the monitors from t = 0 (the seed's Fig. 8 starts there): whether the flow
+                    # is stationary when the particles start is read off this part of the history
+                    recorder.record(cm.fluid.t).update(_particle_columns(dem, cm))
+                    now = time.perf_counter()
+                    if now - last >= sc.scene.progress_interval or i == total:
+                        el = now - wall0
+                        say(f"[vansdem] fluid spin-up {i}/{total} t = {cm.fluid.t:.5g} | "
+                            f"elapsed {el:.0f} s")
+                        last = now
+                    stop.check()
+
+                t_spin = time.perf_counter()
+                summary["spinup_steps"] = cm.spin_up(progress)
+                summary["wall_spinup_s"] = time.perf_counter() - t_spin  # in wall_coupled_s.fluid
+                write(dem.t)
+            last = loop0 = time.perf_counter()
+            above = 0  # consecutive steps with the exchange amplifying (a dense start may expand)
             for n in range(first, n_steps + 1):
                 for ins in inserters:  # split over ranks: each inserts the same, keeps its own
                     near = cm.particles_near(*ins.reach(dt_f)) if comm.size > 1 else None
@@ -348,24 +354,25 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         if n >= first and not (ck_every and n % ck_every == 0):  # one to restart from
             recorder.write(os.path.join(ck_dir, "history.csv"), comm)
             checkpoint.save(ck_dir, cm, inserters, n, extra={"frame": frame})
-        summary["checkpoint"] = os.path.abspath(ck_dir)
+        if n >= first:  # (none while the fluid spins up)
+            e.checkpoint = summary["checkpoint"] = os.path.abspath(ck_dir)
         _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, n, dt_f, summary,
-                           wall0, fl)
+                           wall0)
         raise
     except FluidError as e:
         summary.update({"status": "diverged", "reason": str(e)})
         _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, n, dt_f, summary,
-                           wall0, fl)
+                           wall0)
         raise
     if not out_every or n_steps % out_every:
         write(dem.t)
     summary["status"] = "finished"
     return _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, n_steps, dt_f,
-                              summary, wall0, fl)
+                              summary, wall0)
 
 
 def _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, steps, dt_f, summary,
-                       wall0, fl) -> dict:
+                       wall0) -> dict:
     """What every end of a coupled run writes (collective): the last history rows, the impact
     records, the manager's and the fluid's counters, ``summary.json``."""
     comm, dem = cm.comm, cm.dem
@@ -388,7 +395,8 @@ def _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, steps, d
                     "wall_total_s": time.perf_counter() - wall0,
                     "fields": os.path.abspath(fields.filename),
                     "particles_dir": os.path.abspath(os.path.join(out, "particles")),
-                    "history": os.path.abspath(hist_path), "impacts_file": os.path.abspath(impacts)})
+                    "history": os.path.abspath(hist_path),
+                    "impacts_file": os.path.abspath(impacts)})
     if comm.rank == 0:
         write_json_atomic(os.path.join(out, "summary.json"), summary)
     return summary

@@ -25,6 +25,7 @@ class Interrupted(Exception):
 
     def __init__(self, signum: int):
         self.signum = int(signum)
+        self.checkpoint: str | None = None  # where the run left one to restart from
         super().__init__(f"stopped by {signal_name(self.signum)}")
 
     @property

@@ -29,3 +29,9 @@ def shared_tmp(tmp_path, comm):
     """A temporary directory that every rank sees (rank 0's, broadcast)."""
     path = comm.bcast(str(tmp_path) if comm.rank == 0 else None, root=0)
     return path
+
+
+def pytest_collection_modifyitems(config, items):
+    """The long verification runs (marked slow) first: pytest-xdist hands tests out in their
+    order, and a long one picked up near the end ran alone while the other worker idled."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable
