@@ -26,9 +26,12 @@ run: setup
 	@if grep -q '^generator = "fpp"' $(SCENE); then $(PY) -m coupling report $(OUT); fi
 
 # the serial tests on pytest-xdist's workers (one per core; they share the cores' numba threads,
-# tests/conftest.py), then the MPI tests on 2 ranks
+# tests/conftest.py): the long ones (marked slow) first on their own, since xdist hands each
+# worker a run of consecutive tests at the start and one worker held them all; then the MPI
+# tests on 2 ranks
 test: setup
-	$(PY) -m pytest -q -n $(TEST_WORKERS) tests
+	$(PY) -m pytest -q -n $(TEST_WORKERS) -m slow tests
+	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not slow" tests
 	$(MPIEXEC) -n 2 $(PY) -m pytest -q -m mpi tests
 
 # the whole suite on Debian 13 (DOLFINx 0.9) from a Debian 12 machine, as root: the root is made
@@ -38,7 +41,8 @@ test-debian13:
 
 test-latest: setup
 	@venv=$$(bash scripts/venv-latest.sh | tail -n 1) && \
-	  $$venv/bin/python -m pytest -q -n $(TEST_WORKERS) tests && \
+	  $$venv/bin/python -m pytest -q -n $(TEST_WORKERS) -m slow tests && \
+	  $$venv/bin/python -m pytest -q -n $(TEST_WORKERS) -m "not slow" tests && \
 	  $$venv/bin/mpirun -n 2 $$venv/bin/python -m pytest -q -m mpi tests
 
 bench: setup

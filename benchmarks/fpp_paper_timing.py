@@ -52,7 +52,8 @@ def main(argv=None) -> int:
     T_end = full["scene"]["end_time"]
     T_part = T_end - T_spin
     dt_s, dt_f = full["coupling"]["spinup_dt"], full["fluid"]["dt"]
-    t_s, t_p = args.spinup_ms * 1e-3, args.particle_ms * 1e-3
+    t_s = args.spinup_ms * 1e-3
+    t_p = max(1, round(args.particle_ms * 1e-3 / dt_f)) * dt_f  # whole fluid steps
     short = apply_changes(full, {"coupling.spinup_time": t_s, "scene.end_time": t_s + t_p,
                                  "scene.output_interval": t_p,
                                  "scene.checkpoint_interval": 0.0}, "timing")

@@ -52,6 +52,7 @@ def save(directory: str, cm, inserters, step: int, extra: dict | None = None) ->
         for f in glob.glob(os.path.join(directory, ".tmp-*")):
             os.unlink(f)
     comm.barrier()
+    cm.fluid.renew_snes()  # the next step starts as a restart from here does
 
 
 def _dem_file(step: int, comm) -> str:
@@ -67,19 +68,28 @@ def _read(directory: str) -> dict | None:
         return json.load(f)
 
 
+def manifest(directory: str, comm) -> dict:
+    """The manifest of the last complete checkpoint in ``directory`` (collective)."""
+    try:
+        man = _read(directory) if comm.rank == 0 else None
+    except (OSError, ValueError) as e:
+        man = f"{MANIFEST} cannot be read ({type(e).__name__}: {e})"
+    man = comm.bcast(man, root=0)
+    if man is None or isinstance(man, str):
+        raise CouplingError(f"--restart {directory}: {man or f'no {MANIFEST} there'}")
+    return man
+
+
 def load(directory: str, cm, inserters) -> dict:
     """Restore the last complete checkpoint in ``directory`` into ``cm`` (and the inserters);
     returns its manifest (with the step number)."""
     comm = cm.comm
-    man = _read(directory) if comm.rank == 0 else None
-    man = comm.bcast(man, root=0)
-    if man is None:
-        raise CouplingError(f"restart = {directory!r}: no {MANIFEST} there")
+    man = manifest(directory, comm)
     if man["ranks"] != comm.size:
-        raise CouplingError(f"restart = {directory!r}: written on {man['ranks']} rank(s), this "
+        raise CouplingError(f"--restart {directory}: written on {man['ranks']} rank(s), this "
                             f"run has {comm.size}; restart with the same number")
     if len(man["inserters"]) != len(inserters):
-        raise CouplingError(f"restart = {directory!r}: {len(man['inserters'])} inserters saved, "
+        raise CouplingError(f"--restart {directory}: {len(man['inserters'])} inserters saved, "
                             f"the scene has {len(inserters)}")
     step = man["step"]
     dem_path = os.path.join(directory, _dem_file(step, comm))
@@ -90,7 +100,7 @@ def load(directory: str, cm, inserters) -> dict:
             arrays = {k: d[k] for k in d.files}
     except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile) as e:
         # a file missing, truncated (a kill during a copy) or of another kind
-        raise CouplingError(f"restart = {directory!r}: {MANIFEST} names step {step}, but its "
+        raise CouplingError(f"--restart {directory}: {MANIFEST} names step {step}, but its "
                             f"files cannot be read ({type(e).__name__}: {e}); restart from "
                             "another checkpoint or start over") from None
     cm.fluid.restore({k: v for k, v in arrays.items() if not k.startswith("mgr_")})

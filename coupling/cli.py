@@ -1,13 +1,14 @@
 """``vansdem``: the command line.
 
-    vansdem run SCENE.toml [-o OUTPUT_DIR] [--restart OUTPUT_DIR/checkpoint]
+    vansdem run SCENE.toml [-o OUTPUT_DIR] [--restart OUTPUT_DIR/checkpoint [--allow-changed KEY]]
     vansdem mesh GENERATOR [--PARAMETER VALUE ...] -o FILE.msh   (vansdem mesh fpp --help)
     vansdem report RUN_DIR [--overlay RUN_DIR] [-o REPORT_DIR]   (FPP device runs)
     vansdem sweep SWEEP.toml [-o OUTPUT_DIR]   (the cases of a table, resumable, one report)
 
 Bad input exits with code 2 and one line naming the key, the value and what is allowed; a
-diverged solve with 3; SIGINT and SIGTERM end the run cleanly after its current step (output,
-summary with ``"status": "interrupted"``, a checkpoint for a coupled scene) with 130 and 143.
+diverged solve (fluid, or a particle gone NaN) with 3; SIGINT and SIGTERM end the run cleanly
+after its current step (output, summary with ``"status": "interrupted"``, a checkpoint for a
+coupled scene) with 130 and 143.
 """
 
 from __future__ import annotations
@@ -33,9 +34,10 @@ def _fail(comm, code: int, message: str) -> int:
 def _run(args) -> int:
     from fem_fluid import FluidError
     from fem_fluid import _dolfinx as dx
+    from fem_fluid.errors import FluidOptionError
     from meshes.load import MeshError
 
-    from dem.errors import DEMError
+    from dem.errors import DEMDiverged, DEMError
 
     from .errors import CouplingError
     from .interrupt import Interrupted
@@ -43,6 +45,11 @@ def _run(args) -> int:
     from .scene import load_scene
 
     comm = dx.MPI.COMM_WORLD
+    if args.allow_changed and not args.restart:
+        if comm.rank == 0:
+            print(f"vansdem: --allow-changed {args.allow_changed[0]}: only with --restart",
+                  file=sys.stderr)
+        return 2
     try:
         sc = load_scene(args.scene)  # the same on every rank: no abort needed
     except (CouplingError, MeshError, DEMError) as e:
@@ -50,7 +57,8 @@ def _run(args) -> int:
             print(f"vansdem: scene error: {e}", file=sys.stderr)
         return 2
     try:
-        summary = run_scene(sc, output_dir=args.output, comm=comm, restart=args.restart)
+        summary = run_scene(sc, output_dir=args.output, comm=comm, restart=args.restart,
+                            allow_changed=args.allow_changed)
     except Interrupted as e:  # every rank stopped after the same step
         if comm.rank == 0:
             again = f"; continue with --restart {e.checkpoint}" if e.checkpoint else ""
@@ -59,6 +67,10 @@ def _run(args) -> int:
         return e.exit_code
     except KeyboardInterrupt:  # before the time loop, or a second Ctrl-C: no clean end
         return _fail(comm, 130, "interrupted: stopped at once (no summary written)")
+    except DEMDiverged as e:
+        return _fail(comm, 3, f"DEM error: {e}")
+    except FluidOptionError as e:
+        return _fail(comm, 2, f"scene error: {e}")
     except (CouplingError, MeshError, DEMError) as e:
         return _fail(comm, 2, f"scene error: {e}")
     except FluidError as e:
@@ -144,6 +156,9 @@ def main(argv=None) -> int:
     r.add_argument("-o", "--output", default=None, help="output directory (default results/NAME)")
     r.add_argument("--restart", default=None, metavar="DIR",
                    help="continue from the checkpoint in DIR (e.g. OUTPUT/checkpoint)")
+    r.add_argument("--allow-changed", action="append", default=[], metavar="KEY",
+                   help="with --restart: let scene key (or table) KEY differ from the "
+                        "checkpoint's (repeatable; end_time and output settings always may)")
     r.set_defaults(fn=_run)
     rp = sub.add_parser("report", help="contact maps, collision velocity and pressure, R* of an "
                         "FPP device run")

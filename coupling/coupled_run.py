@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from dem import DEMSolver, Interaction, Material, MaterialTable, ParticleSet, Walls
+from dem.errors import DEMDiverged
 from dem.insertion import Box, Disk, Inserter
 from dem.io import save_records, write_vtk
 from dem.walls import read_gmsh
@@ -23,7 +24,9 @@ from meshes import generators
 from . import checkpoint
 from .interrupt import Interrupted, StopSignals, signal_name
 from .manager import CouplingManager
-from .scene import Scene, SceneError
+from .placement import check_placement
+from .run import CourantCheck
+from .scene import Scene, SceneError, check_restart
 
 
 def _mesh_path(sc: Scene, comm) -> str:
@@ -221,8 +224,22 @@ def _cell_to_particle_volume(cell_volume, particles, comm) -> float:
     return float(np.median(cells) / v_p)
 
 
+def _fields_name(out: str, restart: str | None, comm) -> str:
+    """``fields``, or for a restart into a folder that has a fields file already
+    ``fields_restartNNNNNN`` (its first step): the frames written before the restart stay
+    where they are, and the two files together hold every frame once."""
+    name = "fields"
+    if restart:
+        step = checkpoint.manifest(restart, comm)["step"]
+        there = comm.rank == 0 and any(os.path.exists(os.path.join(out, f"fields{e}"))
+                                       for e in (".xdmf", ".bp"))
+        if comm.bcast(there, root=0):
+            name = f"fields_restart{step + 1:06d}"
+    return name
+
+
 def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wall0: float,
-                restart: str | None = None) -> dict:
+                restart: str | None = None, allow_changed=()) -> dict:
     fl = sc.fluid
     dem, inserters = build_dem(sc, tm, comm)
     cfg = sc.coupling
@@ -233,6 +250,7 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
         cfg = dataclasses.replace(cfg, sub_steps=max(1, math.ceil(dt_f / sc.particles.dt - 1e-9)))
     cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, fl.params, fl.boundaries, dem, cfg)
     recorder.solver = cm.fluid
+    check_placement(sc, inserters, cm.loc, comm)
     N, dt_p = cm.sub_steps(dt_f)
     say(f"[vansdem] coupled ({cfg.mode}): {dem.particles.n_alive} particles, fluid "
         f"{cm.fluid.num_dofs} dofs, dt_f = {dt_f:.4g} s = {N} x dt_p {dt_p:.4g} s, forces "
@@ -248,7 +266,8 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     extra = ()
     if cm.two_way:  # what the fluid sees of the particles
         extra = (cm.vf.alpha, cm.vf.fluid_terms()[0])
-    fields = FieldOutput(cm.fluid, os.path.join(out, "fields"), extra=extra)
+    fields = FieldOutput(cm.fluid, os.path.join(out, _fields_name(out, restart, comm)),
+                         extra=extra)
     pdir = os.path.join(out, "particles")
     if comm.rank == 0:
         os.makedirs(pdir, exist_ok=True)
@@ -277,11 +296,22 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
                 if sc.scene.checkpoint_interval > 0 else 0)
     first = 1
     n = 0  # fluid steps finished
+    courant = CourantCheck(sc, say)
+
+    def saved() -> dict:  # what a checkpoint's manifest holds beside the state
+        return {"frame": frame, "scene": sc.raw, "spinup_steps": summary.get("spinup_steps"),
+                "wall_spinup_s": summary.get("wall_spinup_s")}
+
     stop = StopSignals(comm)
     try:
         with stop:
             if restart:
+                check_restart(restart, checkpoint.manifest(restart, comm).get("scene"), sc,
+                              allow_changed)
                 man = checkpoint.load(restart, cm, inserters)
+                for k in ("spinup_steps", "wall_spinup_s"):  # the summary counts from t = 0
+                    if man.get(k) is not None:
+                        summary[k] = man[k]
                 first, frame = man["step"] + 1, man["frame"]
                 n = first - 1
                 recorder.restart(_read_history(os.path.join(restart, "history.csv"), man["t"],
@@ -296,6 +326,7 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
                     nonlocal last
                     # the monitors from t = 0 (the seed's Fig. 8 starts there): whether the flow
                     # is stationary when the particles start is read off this part of the history
+                    courant(cm.fluid)
                     recorder.record(cm.fluid.t).update(_particle_columns(dem, cm))
                     now = time.perf_counter()
                     if now - last >= sc.scene.progress_interval or i == total:
@@ -310,6 +341,7 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
                 summary["wall_spinup_s"] = time.perf_counter() - t_spin  # in wall_coupled_s.fluid
                 write(dem.t)
             last = loop0 = time.perf_counter()
+            courant.phase()
             above = 0  # consecutive steps with the exchange amplifying (a dense start may expand)
             for n in range(first, n_steps + 1):
                 for ins in inserters:  # split over ranks: each inserts the same, keeps its own
@@ -330,13 +362,15 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
                         "bed oscillate; set coupling.exchange = 'continuity', or use a fluid.dt "
                         "below the particles' relaxation time (history.csv: "
                         "exchange_amplification)")
+                if not fl.params.steady:
+                    courant(cm.fluid, output=bool(out_every and n % out_every == 0))
                 row = recorder.record(cm.fluid.t if not fl.params.steady else dem.t)
                 row.update({"t": dem.t, **_particle_columns(dem, cm)})
                 if out_every and n % out_every == 0:
                     write(dem.t)
                 if ck_every and n % ck_every == 0:
                     recorder.write(os.path.join(ck_dir, "history.csv"), comm)
-                    checkpoint.save(ck_dir, cm, inserters, n, extra={"frame": frame})
+                    checkpoint.save(ck_dir, cm, inserters, n, extra=saved())
                 now = time.perf_counter()
                 if now - last >= sc.scene.progress_interval or n == n_steps:
                     el = now - wall0
@@ -353,20 +387,20 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
             write(dem.t)  # the state it stopped at
         if n >= first and not (ck_every and n % ck_every == 0):  # one to restart from
             recorder.write(os.path.join(ck_dir, "history.csv"), comm)
-            checkpoint.save(ck_dir, cm, inserters, n, extra={"frame": frame})
+            checkpoint.save(ck_dir, cm, inserters, n, extra=saved())
         if n >= first:  # (none while the fluid spins up)
             e.checkpoint = summary["checkpoint"] = os.path.abspath(ck_dir)
         _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, n, dt_f, summary,
                            wall0)
         raise
-    except FluidError as e:
+    except (FluidError, DEMDiverged) as e:
         summary.update({"status": "diverged", "reason": str(e)})
         _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, n, dt_f, summary,
                            wall0)
         raise
     if not out_every or n_steps % out_every:
         write(dem.t)
-    summary["status"] = "finished"
+    summary.update(status="finished", courant_max_seen=courant.seen)
     return _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, n_steps, dt_f,
                               summary, wall0)
 

@@ -11,13 +11,13 @@ relaxation time.  A tracer's dispersion then grows as ⟨x_i²⟩ = 2 D t with t
 D = (2k/3) T_L = 0.1 k²/ε, about ν_t / 0.9 (Taylor 1921), which the tests check.
 
 Scene: ``[coupling] dispersion = "random-walk"`` (needs ``fluid.turbulence``), ``dispersion_seed``.
-The draws are made identically on every rank (the DEM is replicated), so runs are reproducible
-on any number of ranks, and the generator's state goes into checkpoints.
+The draws are counter-based: the j-th eddy of the particle with global id g gets ζ as a hash
+of (seed, g, j) (:func:`normals`), so a particle meets the same eddies whichever rank owns it
+and in whatever order the particles are stepped: results do not depend on the rank count, and a
+checkpoint needs only each particle's eddy count.
 """
 
 from __future__ import annotations
-
-import json
 
 import numpy as np
 
@@ -25,29 +25,58 @@ T_L_COEFF = 0.15  # T_L = 0.15 k/ε for k-ε models (Fluent Theory Guide, eq. 12
 C_MU = 0.09
 
 
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+
+
+def _mix(z: np.ndarray) -> np.ndarray:
+    """The splitmix64 finaliser (Steele, Lea & Flood 2014, OOPSLA), a bijection of uint64 whose
+    outputs for consecutive inputs pass BigCrush: a counter-based generator."""
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+def normals(seed: int, gid: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """(n, 3) standard normal numbers for draw ``count[i]`` of particle ``gid[i]``: a pure
+    function of (seed, gid, count), by the Box-Muller transform of four uniforms."""
+    with np.errstate(over="ignore"):  # uint64 arithmetic wraps, as meant
+        g = np.asarray(gid).astype(np.uint64)
+        c = np.asarray(count).astype(np.uint64)
+        stream = _mix(_mix(np.uint64(seed) * _GOLDEN + _GOLDEN) ^ (g * _GOLDEN))
+        base = _mix(stream + c * np.uint64(4) * _GOLDEN)
+        bits = np.stack([_mix(base + np.uint64(k) * _GOLDEN) for k in range(4)], axis=1)
+    u = ((bits >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53  # (0, 1)
+    r = np.sqrt(-2.0 * np.log(u[:, 0::2]))
+    phi = 2.0 * np.pi * u[:, 1::2]
+    z = np.concatenate([r * np.cos(phi), r * np.sin(phi)], axis=1)
+    return z[:, :3]
+
+
 class RandomWalk:
     """Eddy fluctuations per particle (by global id), renewed when their interaction time ends."""
 
     def __init__(self, seed: int = 0):
-        self.rng = np.random.default_rng(seed)
+        self.seed = int(seed)
         self.u_prime = np.zeros((0, 3))
         self.t_end = np.zeros(0)
+        self.count = np.zeros(0)  # eddies each gid has met (float: it travels with the others)
         self.eddies = 0  # eddies drawn so far
         self.short_eddies = 0  # of those, shorter than the coupling step (amplitude scaled)
 
     def _grow(self, n_gid: int) -> None:
         if n_gid > len(self.t_end):
             m = max(n_gid, 2 * len(self.t_end), 64)
-            u, t = np.zeros((m, 3)), np.full(m, -np.inf)
+            u, t, c = np.zeros((m, 3)), np.full(m, -np.inf), np.zeros(m)
             u[: len(self.t_end)] = self.u_prime
             t[: len(self.t_end)] = self.t_end
-            self.u_prime, self.t_end = u, t
+            c[: len(self.t_end)] = self.count
+            self.u_prime, self.t_end, self.count = u, t, c
 
     def tables(self, n_gid: int) -> list:
         """The per-gid arrays, at least ``n_gid`` long (what a particle that changes rank takes
         along)."""
         self._grow(n_gid)
-        return [self.u_prime, self.t_end]
+        return [self.u_prime, self.t_end, self.count]
 
     def fluctuation(self, t: float, gid: np.ndarray, k: np.ndarray, eps: np.ndarray,
                     u_rel: np.ndarray, tau_p: np.ndarray, dt: float = 0.0) -> np.ndarray:
@@ -63,7 +92,8 @@ class RandomWalk:
         if len(new):
             kk = np.maximum(k[idx], 0.0)
             ee = np.maximum(eps[idx], 1e-30)
-            zeta = self.rng.standard_normal((len(new), 3))
+            zeta = normals(self.seed, new, self.count[new])
+            self.count[new] += 1
             tau_e = 2.0 * T_L_COEFF * kk / ee
             L_e = C_MU**0.75 * kk**1.5 / ee
             ratio = L_e / np.maximum(tau_p[idx] * u_rel[idx], 1e-300)
@@ -90,13 +120,13 @@ class RandomWalk:
 
     # --- checkpoint ---------------------------------------------------------------------------
     def state(self) -> dict:
-        rng = json.dumps(self.rng.bit_generator.state).encode()
         return {"dispersion_u": self.u_prime.copy(), "dispersion_t": self.t_end.copy(),
-                "dispersion_rng": np.frombuffer(rng, dtype=np.uint8).copy(),
+                "dispersion_count": self.count.copy(),
                 "dispersion_eddies": np.array([self.eddies, self.short_eddies])}
 
     def restore(self, d: dict) -> None:
         self.u_prime = d["dispersion_u"].copy()
         self.t_end = d["dispersion_t"].copy()
-        self.rng.bit_generator.state = json.loads(bytes(d["dispersion_rng"]).decode())
+        self.count = (d["dispersion_count"].copy() if "dispersion_count" in d
+                      else np.zeros(len(self.t_end)))
         self.eddies, self.short_eddies = (int(v) for v in d["dispersion_eddies"])

@@ -187,6 +187,7 @@ class CouplingConfig:
              f"must be in [0, spinup_time = {self.spinup_time}] (s)")
         _req(self.dispersion in DISPERSION, "dispersion", self.dispersion,
              f"one of {list(DISPERSION)}")
+        _req(self.dispersion_seed >= 0, "dispersion_seed", self.dispersion_seed, "must be >= 0")
         _req(self.exchange in EXCHANGES, "exchange", self.exchange, f"one of {list(EXCHANGES)}")
         _req(self.implicit_threshold >= 0, "implicit_threshold", self.implicit_threshold,
              "must be >= 0 (0: all of the drag implicit)")
@@ -304,8 +305,7 @@ class CouplingManager:
                                     "and ε; set fluid.turbulence = 'k-epsilon' or "
                                     "'realizable-k-epsilon' (or dispersion = 'none')")
             # a stream of its own on each rank (the same seed would correlate their eddies)
-            self.walk = RandomWalk(config.dispersion_seed if self.comm.size == 1
-                                   else [config.dispersion_seed, self.comm.rank])
+            self.walk = RandomWalk(config.dispersion_seed)  # per gid: any rank count alike
         self.fields = FluidFields(self.fluid, bool(self.flags[F_.GRADP]),
                                   bool(self.flags[F_.SAFFMAN] or self.flags[F_.MAGNUS]
                                        or self.flags[F_.TORQUE]),
@@ -836,7 +836,8 @@ class CouplingManager:
                                    self.loc.searches, self.loc.neighbour_hits]),
              "ownership": np.array([own.seen_gid, own.handed_over, own.lost_searched]
                                    if own is not None else [0, 0, 0]),
-             "times": np.array([t[k] for k in t])}
+             "times": np.array([t[k] for k in t]),
+             "relaxation": np.array([self.last_relaxation, self.max_relaxation])}
         if self.walk is not None:
             d.update(self.walk.state())
         if self.implicit:
@@ -865,6 +866,8 @@ class CouplingManager:
                 int(v) for v in d["ownership"])
         for k, v in zip(self.times.as_dict(), d["times"]):
             setattr(self.times, k, float(v))
+        if "relaxation" in d:
+            self.last_relaxation, self.max_relaxation = (float(v) for v in d["relaxation"])
         if self.walk is not None:
             self.walk.restore(d)
         if self.implicit and "drag_c_by_gid" in d:

@@ -24,7 +24,7 @@ from meshes.load import from_msh
 
 from .interrupt import Interrupted, StopSignals, signal_name
 from .postprocess import strouhal
-from .scene import Scene, SceneError, check_tags
+from .scene import Scene, SceneError, check_dimensions, check_tags
 
 
 def build_mesh(sc: Scene, comm):
@@ -47,6 +47,10 @@ class _Recorder:
             self.scale = 2.0 / (sc.fluid.params.density * fs.reference_velocity**2 * fs.reference_area)
         pr = sc.fluid.probes
         self.probe = PointProbe(tm.mesh, pr.points) if pr and pr.points else None
+        if self.probe is not None and len(self.probe.missing):
+            j = int(self.probe.missing[0])
+            raise SceneError(f"fluid.probes.points[{j}] = {list(pr.points[j])}: outside the mesh "
+                             f"({len(self.probe.missing)} of {len(pr.points)} probe points are)")
         self.sections = []
         for i, (axis, value) in enumerate(pr.sections if pr else ()):
             try:
@@ -137,6 +141,45 @@ class _Recorder:
         self._flushed = len(self.rows)
 
 
+class CourantCheck:
+    """The cell Courant number |u| dt / h (:meth:`fem_fluid.FluidSolver.courant`) of the first
+    fluid steps of each phase (spin-up, coupled) and at each output, against
+    ``scene.courant_max``: the implicit step stays stable above it, but a front or an eddy then
+    crosses several cells a step unresolved.  A warning once, or with ``courant_check =
+    "refuse"`` exit 2; the largest value seen goes into the summary (``courant_max_seen``)."""
+
+    FIRST = 5  # steps of each phase
+
+    def __init__(self, sc: Scene, say):
+        self.limit, self.mode, self.say = sc.scene.courant_max, sc.scene.courant_check, say
+        self.seen = 0.0
+        self._left = self.FIRST
+        self._warned = False
+
+    def phase(self) -> None:
+        self._left = self.FIRST
+
+    def __call__(self, solver, output: bool = False) -> None:
+        """After a step (collective)."""
+        if self.mode == "off" or not (output or self._left > 0):
+            return
+        self._left -= 1
+        c = solver.courant()
+        self.seen = max(self.seen, c)
+        if c <= self.limit:
+            return
+        msg = (f"t = {solver.t:.5g}: the cell Courant number |u| dt / h reached {c:.3g} (dt = "
+               f"{solver._dt_prev:.4g} s), above scene.courant_max = {self.limit:g}")
+        if self.mode == "refuse":
+            raise SceneError(f"scene.courant_max = {self.limit:g}: {msg}; reduce fluid.dt (or "
+                             "coupling.spinup_dt), or raise courant_max")
+        if not self._warned:
+            self.say(f"[vansdem] warning: {msg}: a front crosses {c:.0f} cells a step "
+                     "unresolved; reduce fluid.dt, or set scene.courant_check = 'refuse' to stop "
+                     "such a run")
+            self._warned = True
+
+
 def share_cores(comm, groups: int = 1) -> int:
     """Numba threads per rank: the cores of this node divided among its ranks (and among
     ``groups`` such jobs side by side, e.g. pytest-xdist's workers), unless
@@ -153,24 +196,40 @@ def share_cores(comm, groups: int = 1) -> int:
     return n
 
 
+def _make_output(out: str, key: str, scene_path: str, comm) -> None:
+    """The output folder with the run's own copy of the scene (reports and reruns need not
+    find the original); a folder that cannot be made is named on every rank (collective)."""
+    err = None
+    if comm.rank == 0:
+        try:
+            if os.path.exists(out) and not os.path.isdir(out):
+                raise NotADirectoryError(0, "an existing file, not a folder")
+            os.makedirs(out, exist_ok=True)
+            with open(scene_path, encoding="utf-8") as f:
+                write_atomic(os.path.join(out, "scene.toml"), f.read())
+        except OSError as e:
+            err = f"{key} = {out!r}: cannot write results there ({e.strerror or e})"
+    err = comm.bcast(err, root=0)
+    if err:
+        raise SceneError(err)
+
+
 def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
-              restart: str | None = None) -> dict:
+              restart: str | None = None, allow_changed=()) -> dict:
     """Run ``sc``; returns the summary (also written to ``<output_dir>/summary.json``).
-    ``restart``: a checkpoint directory of an earlier run of the same (coupled) scene."""
+    ``restart``: a checkpoint directory of an earlier run of the same (coupled) scene;
+    ``allow_changed``: scene keys (or tables) that may differ from the checkpoint's."""
     comm = comm or dx.MPI.COMM_WORLD
     out = output_dir or sc.output_dir
     say = log if comm.rank == 0 else (lambda *a, **k: None)
     wall0 = time.perf_counter()
-    if comm.rank == 0:
-        os.makedirs(out, exist_ok=True)
-        with open(sc.path) as f:  # the run's own copy: reports and reruns need not find the original
-            write_atomic(os.path.join(out, "scene.toml"), f.read())
-    comm.barrier()
+    _make_output(out, "-o/--output" if output_dir else "scene.output_dir", sc.path, comm)
 
     t0 = time.perf_counter()
     tm = build_mesh(sc, comm)
     t_mesh = time.perf_counter() - t0
     check_tags(sc, tm.facet_names)
+    check_dimensions(sc, tm.mesh.geometry.dim)
     say(f"[vansdem] {sc.scene.name}: mesh {tm.num_cells()} cells ({t_mesh:.1f} s), "
         f"{comm.size} rank(s), DOLFINx {dx.dolfinx.__version__}")
 
@@ -185,7 +244,7 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
                    "dolfinx": dx.dolfinx.__version__, "ranks": comm.size,
                    "cells": tm.num_cells(), "element": fl.params.element, "wall_mesh_s": t_mesh}
         return run_coupled(sc, tm, out, comm, say, _Recorder(sc, None, tm, comm), summary, wall0,
-                           restart=restart)
+                           restart=restart, allow_changed=allow_changed)
     solver = fem_fluid.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, fl.params, fl.boundaries)
     say(f"[vansdem] fluid: {fl.params.element}, {solver.num_dofs} dofs, solver preset "
         f"'{solver.preset}', set-up {solver.setup_s:.1f} s")
@@ -199,6 +258,7 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
 
     hist = os.path.join(out, "history.csv")
     summary["status"] = "finished"
+    courant = CourantCheck(sc, say)
     done = 0  # transient steps finished
     try:
         if fl.params.steady:
@@ -219,6 +279,7 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
                 for n in range(1, n_steps + 1):
                     its = solver.step(dt)
                     done = n
+                    courant(solver, output=bool(out_every and n % out_every == 0))
                     row = rec.record(solver.t)
                     if out_every and n % out_every == 0:
                         fields.write(solver.t)
@@ -236,7 +297,7 @@ def run_scene(sc: Scene, output_dir: str | None = None, comm=None, log=print,
             if not out_every or n_steps % out_every:
                 fields.write(solver.t)
             summary.update(_transient_summary(sc, rec.rows, end))
-            summary["steps"] = n_steps
+            summary.update(steps=n_steps, courant_max_seen=courant.seen)
     except (Interrupted, FluidError) as e:
         if isinstance(e, Interrupted):
             summary.update({"status": "interrupted", "signal": signal_name(e.signum)})

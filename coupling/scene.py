@@ -9,6 +9,7 @@ exit with code 2, never a traceback.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import tomllib
@@ -16,6 +17,7 @@ import types
 import typing
 from dataclasses import dataclass
 
+from dem.contact import ROLLING
 from dem.errors import DEMError
 from dem.insertion import SizeDistribution
 from fem_fluid.boundary import NoSlip, Outlet, Slip, VelocityInlet, WallFunction
@@ -31,10 +33,18 @@ class SceneError(CouplingError):
     """A scene that cannot be run; the message names the key, the value and what is allowed."""
 
 
+DENSITY_MAX = 1e5  # kg/m^3
+MODULUS_MAX = 1e13  # Pa
+OVERLAP_MAX = 0.01  # initial overlap of two particles, as a fraction of the smaller radius
+COURANT_CHECKS = ("warn", "refuse", "off")
+
+
 # --- sections that exist only in scenes -----------------------------------------------------------
 @dataclass(frozen=True)
 class SceneSection:
-    """``[scene]``: name, run length, output and (coupled scenes) checkpoints."""
+    """``[scene]``: name, run length, output and (coupled scenes) checkpoints; the cell Courant
+    number of the first fluid steps (and at each output) against ``courant_max``:
+    ``courant_check`` "warn" (once), "refuse" (exit 2) or "off"."""
 
     name: str = "scene"
     output_dir: str = ""
@@ -42,6 +52,8 @@ class SceneSection:
     output_interval: float = 0.0
     progress_interval: float = 5.0
     checkpoint_interval: float = 0.0
+    courant_max: float = 10.0
+    courant_check: str = "warn"
 
     def __post_init__(self):
         _req(self.name.replace("_", "").replace("-", "").isalnum(), "name", self.name,
@@ -54,6 +66,10 @@ class SceneSection:
              "must be > 0 (s of wall time between progress lines)")
         _req(self.checkpoint_interval >= 0, "checkpoint_interval", self.checkpoint_interval,
              "must be >= 0 (s of simulated time between checkpoints; 0: none; coupled scenes)")
+        _req(self.courant_max > 0, "courant_max", self.courant_max,
+             "must be > 0 (the largest cell Courant number |u| dt / h a run accepts)")
+        _req(self.courant_check in COURANT_CHECKS, "courant_check", self.courant_check,
+             f"one of {list(COURANT_CHECKS)}")
 
 
 @dataclass(frozen=True)
@@ -98,6 +114,8 @@ class MeshSection:
                 raise SceneError(f"params: {msg}" if key == "unknown" else f"params.{msg}") from None
         else:
             _req(self.dim in (2, 3), "dim", self.dim, "2 or 3 (needed with mesh.file)")
+            _req(os.path.isfile(self.file), "file", self.file,
+                 f"no such file (paths are taken from the current folder, {os.getcwd()})")
 
 
 @dataclass(frozen=True)
@@ -182,6 +200,18 @@ class MaterialSpec:
     youngs: float | None = None
     shear: float | None = None
 
+    def __post_init__(self):
+        # the densest element, osmium, is 22 590 kg/m^3; the stiffest solid, diamond, about
+        # 1.2e12 Pa: a value far beyond either is a typo (1e308 made the summary NaN)
+        _req(0 < self.density <= DENSITY_MAX, "density", self.density,
+             f"must be in (0, {DENSITY_MAX:g}] (kg/m^3)")
+        _req(0 <= self.poisson < 0.5, "poisson", self.poisson, "must be in [0, 0.5)")
+        _req((self.youngs is None) != (self.shear is None), "youngs/shear",
+             [self.youngs, self.shear], "give one of youngs and shear (Pa)")
+        for k in ("youngs", "shear"):
+            v = getattr(self, k)
+            _req(v is None or 0 < v <= MODULUS_MAX, k, v, f"must be in (0, {MODULUS_MAX:g}] (Pa)")
+
 
 @dataclass(frozen=True)
 class InteractionSpec:
@@ -195,6 +225,10 @@ class InteractionSpec:
     def __post_init__(self):
         _req(len(self.pair) == 2 and all(isinstance(m, str) for m in self.pair), "pair",
              list(self.pair), "two material names")
+        _req(0 < self.restitution <= 1, "restitution", self.restitution, "must be in (0, 1]")
+        _req(self.friction >= 0, "friction", self.friction, "must be >= 0 (Coulomb coefficient)")
+        _req(self.rolling_friction >= 0, "rolling_friction", self.rolling_friction,
+             "must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -211,6 +245,8 @@ class PointsSpec:
                                              for p in self.positions), "positions",
              list(self.positions), "a list of [x, y, z] centres")
         _req(self.diameter > 0, "diameter", self.diameter, "must be > 0 (m)")
+        _req(len(self.velocity) == 3, "velocity", list(self.velocity),
+             "three numbers [vx, vy, vz] (m/s)")
 
 
 @dataclass(frozen=True)
@@ -236,6 +272,7 @@ class LatticeSpec:
         _req(len(self.spacing) == 3 and all(h > 0 for h in self.spacing), "spacing",
              list(self.spacing), "three lattice spacings > 0 (m)")
         _req(self.diameter > 0, "diameter", self.diameter, "must be > 0 (m)")
+        _req(self.seed >= 0, "seed", self.seed, "must be >= 0")
 
     def centres(self):
         import numpy as np
@@ -285,6 +322,19 @@ class InsertSpec:
         else:
             _req(len(self.velocity) == 3 and not self.speed, "velocity", list(self.velocity),
                  "three numbers [vx, vy, vz] (m/s); 'speed' only with a boundary")
+        _req(self.rate > 0, "rate", self.rate, "must be > 0 (particles/s)")
+        _req(self.velocity_spread >= 0, "velocity_spread", self.velocity_spread,
+             "must be >= 0 (m/s, the standard deviation of each velocity component)")
+        _req(self.seed >= 0, "seed", self.seed, "must be >= 0")
+        if regions == ["disk"]:
+            _req(len(self.centre) == 3, "centre", list(self.centre), "three numbers [x, y, z] (m)")
+            _req(len(self.normal) == 3 and any(self.normal), "normal", list(self.normal),
+                 "three numbers [nx, ny, nz], not all zero (into the domain)")
+            _req(self.radius > 0, "radius", self.radius, "must be > 0 (m)")
+        if regions == ["box"]:
+            _req(len(self.lower) == 3 and len(self.upper) == 3
+                 and all(a < b for a, b in zip(self.lower, self.upper)), "lower/upper",
+                 [list(self.lower), list(self.upper)], "two corners [x, y, z], lower < upper")
 
 
 @dataclass(frozen=True)
@@ -318,6 +368,7 @@ class Scene:
     fluid: FluidSection
     particles: ParticlesSection | None = None
     coupling: CouplingConfig | None = None
+    raw: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)  # the TOML
 
     @property
     def output_dir(self) -> str:
@@ -353,6 +404,17 @@ def _type_ok(value, tp) -> bool:
     return True
 
 
+def _finite(value) -> bool:
+    """No inf or nan anywhere in a TOML value."""
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, (list, tuple)):
+        return all(_finite(v) for v in value)
+    if isinstance(value, dict):
+        return all(_finite(v) for v in value.values())
+    return True
+
+
 def _type_name(tp) -> str:
     if typing.get_origin(tp) in (typing.Union, types.UnionType):
         return " or ".join(_type_name(a) for a in typing.get_args(tp) if a is not type(None))
@@ -376,6 +438,8 @@ def build(cls, table: dict, path: str, skip: tuple[str, ...] = ()):
         tp = hints[k]
         if not _type_ok(v, tp):
             raise SceneError(f"{path}.{k} = {v!r}: must be {_type_name(tp)}")
+        if not _finite(v):  # TOML has inf and nan; no scene key means either
+            raise SceneError(f"{path}.{k} = {v!r}: must be finite (inf and nan are not allowed)")
         if dataclasses.is_dataclass(tp):
             v = build(tp, v, f"{path}.{k}")
         elif typing.get_origin(tp) in (typing.Union, types.UnionType) and isinstance(v, dict):
@@ -476,6 +540,9 @@ def _particles(t: dict) -> ParticlesSection:
              and any(pl["normal"]), f"particles.planes[{i}]", pl,
              "{point = [x, y, z], normal = [nx, ny, nz]} with a non-zero normal")
     _req(p.dt >= 0, "particles.dt", p.dt, "must be >= 0 (s; 0: from rayleigh_fraction)")
+    _req(p.rolling in ROLLING, "particles.rolling", p.rolling, f"one of {sorted(ROLLING)}")
+    _req(0 < p.rayleigh_fraction <= 1, "particles.rayleigh_fraction", p.rayleigh_fraction,
+         "must be in (0, 1] (the DEM step as a fraction of the Rayleigh time)")
     return p
 
 
@@ -488,6 +555,12 @@ def load_scene(path: str) -> Scene:
             data = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{path}: not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        bad = e.object[e.start:e.start + 4]
+        raise SceneError(f"{path}: not UTF-8 text (byte {e.start}: {bad!r}); TOML files are "
+                         "UTF-8") from None
+    except OSError as e:
+        raise SceneError(f"scene file {path!r}: cannot be read ({e.strerror})") from None
     allowed = {"scene", "mesh", "fluid", "particles", "coupling"}
     for k in data:
         if k not in allowed:
@@ -505,20 +578,66 @@ def load_scene(path: str) -> Scene:
         particles = _particles(data["particles"])
         coupling = build(CouplingConfig, data["coupling"], "coupling")
     sc = Scene(path=path, scene=scene, mesh=mesh, fluid=fluid, particles=particles,
-               coupling=coupling)
+               coupling=coupling, raw=data)
     check(sc)
     return sc
+
+
+def _whole_steps(key: str, length: float, dt: float, what: str) -> None:
+    """``length`` (s) is a whole number of steps ``dt``, so that a run ends at its end time
+    (output intervals are rounded to whole steps instead: their rows say when they are)."""
+    n = length / dt
+    if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        raise SceneError(f"{key} = {length!r}: must be a whole number of {what} = {dt!r} s "
+                         f"({n:.6g} steps; e.g. {max(1, round(n)) * dt:.6g})")
+
+
+def _initial_overlaps(p: ParticlesSection) -> None:
+    """No two initial particles (points, lattices) overlap by more than OVERLAP_MAX of the
+    smaller radius: the contact force throws such a pair apart at the first step."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    X, R, where = [], [], []
+    for key in ("points", "lattice"):
+        for i, spec in enumerate(getattr(p, key)):
+            c = np.asarray(spec.positions, float) if key == "points" else spec.centres()
+            X.append(c)
+            R.append(np.full(len(c), spec.diameter / 2))
+            where += [(f"particles.{key}[{i}]", j) for j in range(len(c))]
+    if not X:
+        return
+    X, R = np.concatenate(X), np.concatenate(R)
+    pairs = cKDTree(X).query_pairs(2 * R.max(), output_type="ndarray")
+    if not len(pairs):
+        return
+    a, b = pairs[:, 0], pairs[:, 1]
+    rel = (R[a] + R[b] - np.linalg.norm(X[a] - X[b], axis=1)) / np.minimum(R[a], R[b])
+    k = int(np.argmax(rel))
+    if rel[k] > OVERLAP_MAX:
+        (ka, ja), (kb, jb) = where[a[k]], where[b[k]]
+        raise SceneError(f"{ka} particle {ja} at {X[a[k]].tolist()} and {kb} particle {jb} at "
+                         f"{X[b[k]].tolist()}: overlap by {rel[k]:.3g} of the smaller radius "
+                         f"({int((rel > OVERLAP_MAX).sum())} such pair(s)); initial particles may "
+                         f"overlap by {OVERLAP_MAX:g} at most (more is thrown apart at once)")
 
 
 def check(sc: Scene) -> None:
     """Combinations that the sections cannot check alone."""
     steady = sc.fluid.params.steady
+    dt = sc.fluid.params.dt
     if sc.particles is not None:  # coupled: the particles run in time (a steady fluid is held)
         if sc.scene.end_time <= 0:
             raise SceneError("scene.end_time: a coupled scene needs end_time > 0")
-        if sc.fluid.params.dt > sc.scene.end_time:
-            raise SceneError(f"fluid.dt = {sc.fluid.params.dt}: larger than scene.end_time = "
+        if dt > sc.scene.end_time:
+            raise SceneError(f"fluid.dt = {dt}: larger than scene.end_time = "
                              f"{sc.scene.end_time} (the coupling step)")
+        spin = sc.coupling.spinup_time
+        _req(sc.scene.end_time > spin, "scene.end_time", sc.scene.end_time,
+             f"must exceed coupling.spinup_time = {spin} (the particles run in between)")
+        _whole_steps("scene.end_time - coupling.spinup_time", sc.scene.end_time - spin, dt,
+                     "fluid steps fluid.dt")
+        _initial_overlaps(sc.particles)
         return
     if steady and sc.scene.end_time > 0:
         raise SceneError(f"scene.end_time = {sc.scene.end_time}: a steady scene "
@@ -529,6 +648,23 @@ def check(sc: Scene) -> None:
     if not steady and sc.fluid.params.dt > sc.scene.end_time:
         raise SceneError(f"fluid.dt = {sc.fluid.params.dt}: larger than scene.end_time = "
                          f"{sc.scene.end_time}")
+    if not steady:
+        _whole_steps("scene.end_time", sc.scene.end_time, dt, "fluid steps fluid.dt")
+
+
+def check_dimensions(sc: Scene, gdim: int) -> None:
+    """Vectors and points of the scene against the mesh's dimension (after the mesh is
+    built: a mesh file's dimension is known only then)."""
+    g = sc.fluid.params.gravity
+    _req(len(g) in (0, gdim), "fluid.gravity", list(g),
+         f"{gdim} numbers on this {gdim}D mesh (m/s^2), or none")
+    pr = sc.fluid.probes
+    for i, p in enumerate(pr.points if pr else ()):
+        _req(len(p) == gdim, f"fluid.probes.points[{i}]", list(p),
+             f"{gdim} coordinates on this {gdim}D mesh")
+    for i, (axis, _) in enumerate(pr.sections if pr else ()):
+        _req("xyz".index(axis) < gdim, f"fluid.probes.sections[{i}]", axis,
+             f"an axis of this {gdim}D mesh, one of {list('xyz'[:gdim])}")
 
 
 def check_tags(sc: Scene, facet_names: dict[str, int]) -> None:
@@ -539,10 +675,10 @@ def check_tags(sc: Scene, facet_names: dict[str, int]) -> None:
             for name in getattr(sc.particles, key):
                 _req(name in facet_names, f"particles.{key}", name,
                      f"a mesh boundary tag, one of {sorted(facet_names)}")
-        for spec in sc.particles.insert:
+        for i, spec in enumerate(sc.particles.insert):
             if spec.boundary:
-                _req(spec.boundary in facet_names, "particles.insert.boundary", spec.boundary,
-                     f"a mesh boundary tag, one of {sorted(facet_names)}")
+                _req(spec.boundary in facet_names, f"particles.insert[{i}].boundary",
+                     spec.boundary, f"a mesh boundary tag, one of {sorted(facet_names)}")
 
 
 def _check_fluid_tags(sc: Scene, facet_names: dict[str, int]) -> None:
@@ -554,9 +690,44 @@ def _check_fluid_tags(sc: Scene, facet_names: dict[str, int]) -> None:
     missing = sorted(set(facet_names) - set(sc.fluid.boundaries))
     if missing:
         raise SceneError(f"fluid.boundaries: no condition for mesh boundary tag(s) {missing}")
-    for name in sc.fluid.probes.boundary_forces if sc.fluid.probes else ():
-        _req(name in facet_names, "fluid.probes.boundary_forces", name,
-             f"a mesh boundary tag, one of {sorted(facet_names)}")
+    for key in ("boundary_forces", "fluxes"):
+        for name in getattr(sc.fluid.probes, key) if sc.fluid.probes else ():
+            _req(name in facet_names, f"fluid.probes.{key}", name,
+                 f"a mesh boundary tag, one of {sorted(facet_names)}")
     if sc.fluid.forces is not None and sc.fluid.forces.boundary not in facet_names:
         raise SceneError(f"fluid.forces.boundary = {sc.fluid.forces.boundary!r}: the mesh has "
                          f"tags {sorted(facet_names)}")
+
+
+# what a restart may change: the run's length and its output, nothing its state depends on
+RESTART_MAY_CHANGE = ("scene.name", "scene.output_dir", "scene.end_time", "scene.output_interval",
+                      "scene.progress_interval", "scene.checkpoint_interval", "scene.courant_max",
+                      "scene.courant_check")
+
+
+def _flat(table: dict, path: str = "") -> dict:
+    out = {}
+    for k, v in table.items():
+        key = f"{path}.{k}" if path else k
+        out.update(_flat(v, key) if isinstance(v, dict) else {key: v})
+    return out
+
+
+def check_restart(directory: str, saved: dict | None, sc: Scene, allowed=()) -> None:
+    """Refuse a restart whose scene differs from the checkpoint's (``saved``, its TOML) in
+    anything but :data:`RESTART_MAY_CHANGE` and the keys (or tables) in ``allowed``."""
+    if saved is None:  # a checkpoint from before scenes were saved in it
+        return
+    a, b = _flat(saved), _flat(json.loads(json.dumps(sc.raw)))  # as the manifest holds it
+    gone = object()
+    changed = [k for k in sorted(set(a) | set(b))
+               if a.get(k, gone) != b.get(k, gone) and k not in RESTART_MAY_CHANGE
+               and not any(k == p or k.startswith(p + ".") for p in allowed)]
+    if changed:
+        k = changed[0]
+        there, here = (repr(d[k]) if k in d else "not set" for d in (a, b))
+        more = (f" (and {len(changed) - 1} more: {', '.join(changed[1:4])})"
+                if len(changed) > 1 else "")
+        raise SceneError(f"--restart {directory}: {k} = {here} here, {there} in the checkpoint"
+                         f"{more}; a restart continues the same run, so only end_time and the "
+                         f"output settings may change (or pass --allow-changed {k})")

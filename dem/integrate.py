@@ -53,7 +53,7 @@ def kick_drift(x, v, omega, F, T, mass, inertia, n, h, dt, gravity, has_ext, ext
                u_fluid, added, v_sum, x_ref, limit2):
     """:func:`kick` by h, then x += dt v, in one sweep over the particles; returns how many
     particles are now farther than sqrt(limit2) from x_ref (the positions of the last
-    neighbour-list build)."""
+    neighbour-list build), or not finite."""
     moved = 0
     for i in prange(n):
         inv_m = 1.0 / mass[i]
@@ -74,6 +74,6 @@ def kick_drift(x, v, omega, F, T, mass, inertia, n, h, dt, gravity, has_ext, ext
             x[i, d] += dt * v[i, d]
             e = x[i, d] - x_ref[i, d]
             d2 += e * e
-        if d2 > limit2:
+        if not d2 <= limit2:  # NaN too: the rebuild that follows names the particle
             moved += 1
     return moved

@@ -17,7 +17,7 @@ from numba import njit
 
 from . import grid
 from .contact import ROLLING
-from .errors import DEMError
+from .errors import DEMDiverged, DEMError
 from .integrate import kick, kick_drift
 from .materials import MaterialTable
 from .pairs import chunk_bounds, pair_forces, spill_sizes
@@ -268,6 +268,27 @@ class DEMSolver:
                 f"to rayleigh_fraction = {self.rayleigh_fraction} (dt <= "
                 f"{self.rayleigh_fraction * tr:.4g} s), or pass force=True")
 
+    def _check_finite(self) -> None:
+        """Raise :class:`DEMDiverged` naming the first particle whose position, velocity or
+        spin is NaN or infinite (a non-finite position always ends a segment for a rebuild, so
+        it is caught in the sub-step it appears)."""
+        ps = self.particles
+        n = ps.n
+        live = ps.alive[:n]
+        msg = None
+        for name, a in (("position", ps.x), ("velocity", ps.v), ("angular velocity", ps.omega)):
+            bad = np.flatnonzero(live & ~np.isfinite(a[:n]).all(axis=1))
+            if len(bad) and msg is None:
+                i = bad[0]
+                msg = (f"t = {self.t:.6g} s: particle {int(ps.gid[i])} has {name} "
+                       f"{a[i].tolist()} ({len(bad)} particle(s) non-finite; its force "
+                       f"{self.F[i].tolist()} N, radius {ps.radius[i]:.3g} m): the contact or "
+                       "fluid force blew up; check particles.dt, overlaps and the coupling")
+        anywhere = msg is not None if self.halo is None else self.halo.any(msg is not None)
+        if anywhere:  # every rank raises (a halo's ranks are in step)
+            raise DEMDiverged(msg or f"t = {self.t:.6g} s: a particle on another rank became "
+                              "non-finite (that rank names it)")
+
     def _rebuild(self) -> np.ndarray:
         """New neighbour list; rows are re-sorted by cell: returns the permutation (new row k
         holds old row order[k])."""
@@ -398,6 +419,7 @@ class DEMSolver:
                     self.halo.refresh(ps, ps.n)
                     resume = True
             if status == REBUILD:
+                self._check_finite()
                 order = self._rebuild()
                 if has_ext:  # the fluid forces follow their particles to the new rows
                     ext = tuple(a[order] for a in ext)

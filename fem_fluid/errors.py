@@ -1,5 +1,5 @@
-"""The one exception type of ``fem_fluid``, with a subclass for a failed solve that may be
-retried."""
+"""The exception type of ``fem_fluid``, with subclasses for a failed solve that may be retried
+and for PETSc options that PETSc refuses."""
 
 
 class FluidError(Exception):
@@ -16,3 +16,7 @@ def require(ok: bool, name: str, value, allowed: str) -> None:
 class SolveDiverged(FluidError):
     """A flow solve that failed and left the solver at its last good state (so a smaller step
     may be tried)."""
+
+
+class FluidOptionError(FluidError):
+    """A PETSc option of the scene that PETSc refused (bad input, not a failed solve)."""

@@ -24,11 +24,12 @@ import ufl.core.expr
 from . import _dolfinx as dx
 from . import vans
 from .boundary import BoundaryConditions, BoundarySpec
-from .errors import FluidError, SolveDiverged
+from .errors import FluidError, FluidOptionError, SolveDiverged
 from .no_penetration import KAPPA_ITERATIVE
 from .params import FluidParams
 
 PETSc = dx.PETSc
+PETSC_ERR_UNKNOWN_TYPE = 86  # petscerror.h
 fem = dx.dolfinx.fem
 
 
@@ -86,6 +87,11 @@ class SolveStats:
     jacobian_retries: int = 0  # lagged-Jacobian steps redone with fresh Jacobians
     step_halvings: int = 0  # failed steps redone as two half steps
     history: list = field(default_factory=list)
+
+
+# what a checkpoint carries on, so that a restarted run's summary counts from its start
+_COUNTED = ("solves", "newton_iterations", "linear_iterations", "wall_s", "jacobian_retries",
+            "step_halvings")
 
 
 class _GradientRecovery:
@@ -158,6 +164,7 @@ class FluidSolver:
         self.t = 0.0
         self._dt_prev = None
         self._steps = 0
+        self._courant_cells = None  # (shortest edge, velocity dofs) of the owned cells
         self.stats = SolveStats()
 
         rho = params.density
@@ -318,6 +325,29 @@ class FluidSolver:
         zero = fem.Function(self.Q)
         return fem.dirichletbc(zero, dofs, self.W.sub(1))
 
+    def _option_error(self, e) -> FluidError:
+        """What to raise when PETSc refuses the options: the scene's option it refuses (a
+        ``*_type`` it does not know), else the error code with every option of this solver."""
+        mine = self.params.solver.petsc_options
+        for k, v in mine.items():
+            kind = next((c for c in (PETSc.KSP, PETSc.PC, PETSc.SNES)
+                         if k.endswith(f"{c.__name__.lower()}_type")), None)
+            if kind is None or not isinstance(v, str):
+                continue
+            obj = kind().create(PETSc.COMM_SELF)
+            try:
+                obj.setType(v)
+            except PETSc.Error:
+                return FluidOptionError(
+                    f"fluid.solver.petsc_options.{k} = {v!r}: PETSc has no such "
+                    f"{kind.__name__} type (PETSc error {e.ierr}; see the PETSc manual's "
+                    f"{kind.__name__}Type list)")
+            finally:
+                obj.destroy()
+        opts = ", ".join(f"{k} = {v}" for k, v in self._opts.items())
+        return FluidOptionError(f"fluid.solver.petsc_options: PETSc refused this solver's options "
+                                f"(PETSc error {e.ierr}): {opts}")
+
     def _petsc_options(self) -> dict:
         so = self.params.solver
         n = self.W.dofmap.index_map.size_global * self.W.dofmap.index_map_bs
@@ -352,21 +382,33 @@ class FluidSolver:
         return opts
 
     def _setup_snes(self):
-        so = self.params.solver
         self.A = dx.create_matrix(self.J_form)
         self.b = dx.create_vector(self.F_form)
         self.x = dx.petsc_vec(self.w)
-        snes = PETSc.SNES().create(self.comm)
         # The options stay in the database while this solver lives: field-split sub-solvers read
         # theirs only at the first solve.  A unique prefix per solver keeps them apart.
         n = next(FluidSolver._instances)
         prefix = "vansdem_fluid_" if n == 0 else f"vansdem_fluid{n}_"
         self.options_prefix = prefix
-        snes.setOptionsPrefix(prefix)
         opts = PETSc.Options()
         self._opts = self._petsc_options()
         for k, v in self._opts.items():
             opts[prefix + k] = "" if v is None else (str(v).lower() if isinstance(v, bool) else v)
+        self.snes = self._new_snes()
+
+    def renew_snes(self) -> None:
+        """Continue with a new SNES (and a fresh Jacobian at the next step), as a solver
+        restored from a checkpoint starts: a lagged Jacobian's age and PETSc's lag counter are
+        not in a checkpoint, so a run renews its SNES at every checkpoint and a run restarted
+        from one continues bitwise."""
+        self.snes.destroy()
+        self.snes = self._new_snes()
+        self._jacobian_key = None
+
+    def _new_snes(self):
+        so = self.params.solver
+        snes = PETSc.SNES().create(self.comm)
+        snes.setOptionsPrefix(self.options_prefix)
         snes.setFunction(_weak(self._assemble_F), self.b)  # weak: see _weak
         snes.setJacobian(_weak(self._assemble_J), self.A)
         snes.setTolerances(rtol=so.rtol, atol=so.atol, max_it=so.max_it)
@@ -376,9 +418,12 @@ class FluidSolver:
             pc = ksp.getPC()
             pc.setType("fieldsplit")
             pc.setFieldSplitIS(("u", self._index_set(self.V_to_W)), ("p", self._index_set(self.Q_to_W)))
-        snes.setFromOptions()
-        ksp.setFromOptions()
-        self.snes = snes
+        try:
+            snes.setFromOptions()
+            ksp.setFromOptions()
+        except PETSc.Error as e:
+            raise self._option_error(e) from None
+        return snes
 
     def __del__(self):
         try:
@@ -437,7 +482,13 @@ class FluidSolver:
         dx.set_bc(self.x, self.bcs)
         self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         t0 = time.perf_counter()
-        self.snes.solve(None, self.x)
+        try:
+            self.snes.solve(None, self.x)
+        except PETSc.Error as e:  # a type set up only now (a factor package, a sub-solver)
+            if e.ierr == PETSC_ERR_UNKNOWN_TYPE:
+                raise self._option_error(e) from None
+            raise FluidError(f"fluid solve at t = {self.t:.6g}: PETSc error {e.ierr} (preset "
+                             f"'{self.preset}', options prefix {self.options_prefix})") from None
         dt = time.perf_counter() - t0
         reason = self.snes.getConvergedReason()
         its = self.snes.getIterationNumber()
@@ -543,13 +594,34 @@ class FluidSolver:
         self._steps += 1
         return its
 
+    def courant(self, dt: float | None = None) -> float:
+        """The largest cell Courant number |u| dt / h over the mesh (collective): |u| the
+        largest velocity at the cell's velocity dofs, h its shortest edge (straight cells);
+        ``dt`` defaults to the last step's."""
+        dt = self._dt_prev if dt is None else dt
+        if self._courant_cells is None:
+            V1 = dx.functionspace(self.msh, dx.element("Lagrange", self.msh, 1))
+            n = self.msh.topology.index_map(self.msh.topology.dim).size_local
+            X = V1.tabulate_dof_coordinates()[:, : self.gdim]
+            C = X[dx.cell_dofs(V1)[:n]]
+            k = C.shape[1]
+            edges = [np.linalg.norm(C[:, a] - C[:, b], axis=1)
+                     for a in range(k) for b in range(a + 1, k)]
+            self._courant_cells = (np.min(edges, axis=0), dx.cell_dofs(self.V)[:n])
+        h, dofs = self._courant_cells
+        u = self.w.x.array[self.V_to_W].reshape(-1, self.gdim)
+        speed = np.linalg.norm(u, axis=1)[dofs].max(axis=1, initial=0.0)
+        local = float((speed * (dt or 0.0) / h).max(initial=0.0))
+        return self.msh.comm.allreduce(local, op=dx.MPI.MAX)
+
     # --- state ------------------------------------------------------------------------------------
     def state(self) -> dict:
         """This rank's part of everything that evolves (restore on the same mesh, partition and
         rank count): the solution and its time history, time, step counters, α history, k-ε."""
         d = {"w": self.w.x.array.copy(), "w_n": self.w_n.x.array.copy(),
              "w_nm1": self.w_nm1.x.array.copy(),
-             "scalars": np.array([self.t, self._dt_prev or 0.0, self._steps])}
+             "scalars": np.array([self.t, self._dt_prev or 0.0, self._steps]),
+             "stats": np.array([getattr(self.stats, k) for k in _COUNTED], dtype=float)}
         for i, h in enumerate(self._alpha_hist or ()):
             d[f"alpha_hist{i}"] = h.x.array.copy()
         ke = self.turbulence
@@ -569,6 +641,8 @@ class FluidSolver:
             getattr(self, k).x.array[:] = d[k]
         t, dt_prev, steps = d["scalars"].tolist()
         self.t, self._dt_prev, self._steps = t, (dt_prev or None), int(steps)
+        for k, v in zip(_COUNTED, d["stats"] if "stats" in d else ()):  # cumulative
+            setattr(self.stats, k, type(getattr(self.stats, k))(v))
         for i, h in enumerate(self._alpha_hist or ()):
             h.x.array[:] = d[f"alpha_hist{i}"]
         ke = self.turbulence

@@ -64,8 +64,20 @@ def from_msh(path: str, comm, gdim: int) -> TaggedMesh:
     if not os.path.isfile(path):
         raise MeshError(f"mesh.file = {path!r}: no such file")
     with GmshSession(comm) as g:
+        err = None
         if comm.rank == 0:
-            g.open(path)
+            try:
+                g.open(path)
+                if not gmsh.model.getEntities():
+                    err = "it holds no mesh"
+                elif not gmsh.model.mesh.getNodes()[0].size:
+                    err = "it holds geometry but no mesh nodes (mesh it first: gmsh -3)"
+            except Exception as e:  # gmsh raises plain Exception with its own message
+                first = str(e).splitlines()[0] if str(e) else type(e).__name__
+                err = f"gmsh cannot read it ({first})"
+        err = comm.bcast(err, root=0)
+        if err:
+            raise MeshError(f"mesh.file = {path!r}: {err}")
         return from_gmsh_model(gmsh.model, comm, gdim)
 
 

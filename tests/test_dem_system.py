@@ -217,3 +217,29 @@ def test_insertion_past_the_capacity_between_rebuilds_changes_nothing(checkpoint
     assert np.array_equal(_by_gid(s), _by_gid(ref))
     a, b = s.impact_records(), ref.impact_records()
     assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize("what", ["force", "beta"])
+def test_a_particle_gone_non_finite_is_named_within_one_step(what):
+    """A NaN fluid force (or drag coefficient) on one particle: the step it enters stops with
+    a DEMDiverged naming that particle's id and the quantity, not a NaN result later."""
+    from dem.errors import DEMDiverged
+
+    ps = ParticleSet()
+    ps.add(np.array([[1e-3, 1e-3, 1e-3], [5e-3, 5e-3, 5e-3], [8e-3, 2e-3, 4e-3]]), radius=1e-4,
+           density=2500)
+    s = DEMSolver(ps, MT, gravity=(0, 0, -9.81))
+    s.advance(5, 1e-7)
+    n = ps.n
+    F, beta = np.zeros((n, 3)), np.zeros(n)
+    row = int(np.flatnonzero(ps.view("gid") == 1)[0])
+    if what == "force":
+        F[row, 2] = np.nan
+    else:
+        beta[row] = np.inf
+    steps = s.step_count
+    with pytest.raises(DEMDiverged) as e:
+        s.advance(100, 1e-7, External(F, np.zeros((n, 3)), beta, np.zeros((n, 3))))
+    msg = str(e.value)
+    assert "particle 1 " in msg and ("velocity" in msg or "position" in msg), msg
+    assert s.t <= (steps + 1) * 1e-7 * (1 + 1e-9)  # stopped in the step it appeared

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from coupling.dispersion import C_MU, T_L_COEFF, RandomWalk
+from coupling.dispersion import C_MU, T_L_COEFF, RandomWalk, normals
 
 
 @pytest.mark.parametrize("steps_per_eddy", [20, 2.5, 1.5, 0.25])
@@ -59,7 +59,49 @@ def test_no_turbulence_no_fluctuation_and_a_restart_draws_the_same_eddies():
     walk.fluctuation(0.0, np.arange(6), k, e, np.zeros(6), np.ones(6))
     saved = walk.state()
     a = walk.fluctuation(1.0, np.arange(6), k, e, np.zeros(6), np.ones(6))
-    other = RandomWalk(seed=99)
+    other = RandomWalk(seed=5)  # the scene's seed; the state holds each particle's eddy count
     other.restore(saved)
     b = other.fluctuation(1.0, np.arange(6), k, e, np.zeros(6), np.ones(6))
     assert np.array_equal(a, b) and other.eddies == walk.eddies
+
+
+def test_each_particle_meets_the_same_eddies_whoever_steps_it():
+    """Counter-based draws: the eddies of particle g depend on (seed, g, its eddy count) only,
+    so one walk over all particles and two walks over halves in another order (two ranks, and
+    one particle handed over between them with its per-gid rows) give the same u'."""
+    rng = np.random.default_rng(0)
+    n = 40
+    k, e = rng.uniform(0.5, 2.0, n), rng.uniform(5.0, 20.0, n)
+    u_rel, tau = rng.uniform(0, 1, n), np.full(n, 1e-3)
+    one = RandomWalk(seed=3)
+    a, b = RandomWalk(seed=3), RandomWalk(seed=3)
+    mine = {0: np.arange(0, n, 2), 1: np.arange(1, n, 2)[::-1]}
+    for step in range(30):
+        t = 0.01 * step
+        want = one.fluctuation(t, np.arange(n), k, e, u_rel, tau, 0.01)
+        got = np.empty_like(want)
+        for walk, r in ((a, 0), (b, 1)):
+            g = mine[r]
+            got[g] = walk.fluctuation(t, g, k[g], e[g], u_rel[g], tau[g], 0.01)
+        assert np.array_equal(got, want), step
+        if step == 10:  # particle 4 moves from a to b with its rows, as ownership hands it over
+            for src, dst in zip(a.tables(n), b.tables(n)):
+                dst[4] = src[4]
+            mine = {0: mine[0][mine[0] != 4], 1: np.append(mine[1], 4)}
+    assert one.eddies == a.eddies + b.eddies > n
+
+
+def test_the_counter_based_normals_are_standard_normal_and_independent():
+    """Moments of 200,000 draws within 5 standard errors; draws of neighbouring gids, counts
+    and seeds uncorrelated (|r| < 5/sqrt(N))."""
+    N = 200_000
+    z = normals(0, np.arange(N), np.zeros(N))
+    se = 5 / np.sqrt(N)
+    assert np.all(np.abs(z.mean(axis=0)) < se)
+    assert np.all(np.abs(z.var(axis=0) - 1) < 5 * np.sqrt(2 / N))
+    assert abs(np.mean(z[:, 0] ** 4) - 3) < 5 * np.sqrt(96 / N)
+    for other in (normals(0, np.arange(N), np.ones(N)), normals(1, np.arange(N), np.zeros(N)),
+                  normals(0, np.arange(1, N + 1), np.zeros(N))):
+        assert abs(np.corrcoef(z[:, 0], other[:, 0])[0, 1]) < se
+    assert np.all(np.abs(np.corrcoef(z.T)[np.triu_indices(3, 1)]) < se)
+    assert np.array_equal(normals(7, [12, 5], [3, 0]), normals(7, [5, 12], [0, 3])[::-1])

@@ -1,8 +1,12 @@
 """Scenes and the command line: validated input, exit code 2 with a message that names the key,
 and an end-to-end run of the default scene at a coarse level."""
 
+import csv
 import json
 import os
+import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -188,11 +192,86 @@ def test_a_coupled_run_restarts_from_its_checkpoint_bitwise(tmp_path):
     assert cli.main(["run", full, "-o", b]) == 0
     sa, sb = (json.load(open(os.path.join(d, "summary.json"))) for d in (a, b))
     assert sa["vz_mean"] == sb["vz_mean"] and sa["coupling_steps"] == sb["coupling_steps"] == 20
+    for k in ("newton_iterations", "relaxation_number_max", "spinup_steps", "steps"):
+        assert sa[k] == sb[k], k  # counted from the start, across the restart
     ha, hb = (open(os.path.join(d, "history.csv")).read() for d in (a, b))
     assert ha == hb
     last = sorted(os.listdir(os.path.join(b, "particles")))[-1]
     assert (open(os.path.join(a, "particles", last)).read()
             == open(os.path.join(b, "particles", last)).read())
+
+
+def _contents(path: str) -> dict:
+    """Every file under ``path`` (a file, or a folder such as VTX's .bp) -> its bytes."""
+    if os.path.isfile(path):
+        return {"": open(path, "rb").read()}
+    return {os.path.relpath(os.path.join(d, f), path): open(os.path.join(d, f), "rb").read()
+            for d, _, files in os.walk(path) for f in files}
+
+
+@pytest.mark.slow
+def test_the_device_smoke_scene_restarts_where_it_stopped(tmp_path):
+    """The device smoke scene (k-ε, four-way, insertion, dispersion, wall contacts, a lagged
+    Jacobian of 20): 25 steps with a checkpoint, continued to 50 from it, against one run of 50
+    steps.  The counts agree exactly and every history column to 1e-9 of its largest value
+    (measured: the first difference, 2e-14 of the inlet flux in Q_net, at the first step after
+    the restart; 8e-8 before a run renewed its SNES at each checkpoint).  Not bitwise: a
+    round-off difference from a source not found yet (the settling sphere's restart is)."""
+    text = open(os.path.join(ROOT, "scenes", "fpp_smoke.toml")).read()
+    assert "end_time = 0.025" in text and "jacobian_lag = 20" in text
+    base = text.replace("end_time = 0.025", "end_time = @END@\ncheckpoint_interval = 0.00125")
+    short = write(str(tmp_path), base.replace("@END@", "0.01625"), "short.toml")
+    full = write(str(tmp_path), base.replace("@END@", "0.0175"), "full.toml")
+    a, b = str(tmp_path / "a"), str(tmp_path / "b")
+    assert cli.main(["run", short, "-o", a]) == 0
+    assert json.load(open(os.path.join(a, "checkpoint", "checkpoint.json")))["step"] == 25
+    before = {f: _contents(os.path.join(a, f)) for f in os.listdir(a) if f.startswith("fields.")}
+    assert before
+    assert cli.main(["run", full, "-o", a, "--restart", os.path.join(a, "checkpoint")]) == 0
+    assert cli.main(["run", full, "-o", b]) == 0
+    for f, data in before.items():  # the frames before the restart stay; the rest go beside
+        assert _contents(os.path.join(a, f)) == data, f
+    sa, sb = (json.load(open(os.path.join(d, "summary.json"))) for d in (a, b))
+    assert os.path.basename(sa["fields"]).startswith("fields_restart000026.")
+    assert sb["particles"] > 20
+    for k in ("particles", "inserted", "impacts", "dispersion_eddies", "spinup_steps", "steps"):
+        assert sa[k] == sb[k], k
+    ha, hb = (list(csv.DictReader(open(os.path.join(d, "history.csv")))) for d in (a, b))
+    assert len(ha) == len(hb) == 60 + 50 and [r["t"] for r in ha] == [r["t"] for r in hb]
+    for key in ha[0]:  # (spin-up rows have no particle columns)
+        x, y = (np.array([float(r[key] or "nan") for r in h]) for h in (ha, hb))
+        if key == "momentum_balance":  # itself round-off: a relative error of 1e-16
+            assert np.nanmax(x) < 1e-12 and np.nanmax(y) < 1e-12
+            continue
+        assert np.allclose(x, y, rtol=1e-9, atol=1e-9 * np.nanmax(np.abs(y)), equal_nan=True), key
+
+
+def test_a_restart_whose_scene_changed_is_refused_naming_the_key(tmp_path, capsys):
+    """A restart continues the same run: a changed viscosity or an extra particle is refused
+    (exit 2, the key named), unless --allow-changed names it; end_time may change."""
+    text = open(os.path.join(ROOT, "scenes", "settling_sphere.toml")).read()
+    text = text.replace("end_time = 0.1", "end_time = 0.01\ncheckpoint_interval = 0.01")
+    a = str(tmp_path / "a")
+    assert cli.main(["run", write(str(tmp_path), text, "s.toml"), "-o", a]) == 0
+    ck = os.path.join(a, "checkpoint")
+    longer = text.replace("end_time = 0.01", "end_time = 0.014")
+    thicker = write(str(tmp_path), longer.replace("viscosity = 0.01", "viscosity = 0.02"), "v.toml")
+    more = write(str(tmp_path), longer.replace("[[0.0101, 0.0099, 0.032]]",
+                                               "[[0.0101, 0.0099, 0.032], [0.005, 0.005, 0.02]]"),
+                 "p.toml")
+    finer = write(str(tmp_path), longer.replace("level = 0", "level = 1"), "m.toml")
+    capsys.readouterr()
+    for path, key in ((thicker, "fluid.viscosity"), (more, "particles.points"),
+                      (finer, "mesh.level")):
+        assert cli.main(["run", path, "-o", str(tmp_path / "x"), "--restart", ck]) == 2, key
+        err = capsys.readouterr().err.strip()
+        assert key in err and "--allow-changed" in err and "\n" not in err, err
+    out = str(tmp_path / "v")
+    assert cli.main(["run", thicker, "-o", out, "--restart", ck,
+                     "--allow-changed", "fluid.viscosity"]) == 0
+    assert json.load(open(os.path.join(out, "summary.json")))["steps"] == 7
+    assert cli.main(["run", write(str(tmp_path), longer, "l.toml"), "-o", str(tmp_path / "l"),
+                     "--restart", ck]) == 0
 
 
 def test_results_are_strict_json_with_the_users_umask_and_broken_checkpoints_are_named(
@@ -300,17 +379,72 @@ def test_an_interrupted_run_keeps_its_history_and_continues_to_the_same_end(
     assert a["status"] == b["status"] == "finished" and a["vz_mean"] == b["vz_mean"]
 
 
+def _mpirun(n: int) -> list:
+    """The launcher of this Python's MPI: the venv's own (the wheel's MPICH), else the one on
+    PATH; Open MPI needs --oversubscribe for more ranks than cores."""
+    from fem_fluid import _dolfinx as dx
+
+    here = os.path.join(os.path.dirname(sys.executable), "mpirun")
+    launcher = here if os.path.exists(here) else shutil.which("mpirun")
+    extra = ["--oversubscribe"] if "Open MPI" in dx.MPI.Get_library_version() else []
+    return [launcher, *extra, "-n", str(n)]
+
+
+def _child_env() -> dict:
+    """The environment of a child MPI job: not the MPI job's variables this process may have
+    inherited (pytest-xdist's workers are started by an MPI process; with them the child
+    mpirun fails at once, silently)."""
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith(("OMPI_", "PMIX_", "OPAL_", "PRTE_", "PMI_", "HYDRA_"))}
+    env.update(PYTHONPATH=ROOT, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    return env
+
+
+@pytest.mark.slow
+def test_the_smoke_scene_with_dispersion_is_the_same_run_on_1_2_and_3_ranks(tmp_path):
+    """The device smoke scene (four-way, inserted particles, turbulent dispersion), 5 ms of
+    particles on 1, 2 and 3 ranks: the same particles meet the same eddies (counts equal
+    exactly: the draws are per particle id, coupling.dispersion.normals, the insertions alike on
+    every rank).  The fluid differs between partitions by its Newton tolerance (measured: 4e-8
+    of p0 after the spin-up, whose Jacobian is lagged 20 steps), which the collisions carry into
+    the particles: mean velocities within 2e-3 of their largest value (measured, 2 and 3 ranks),
+    the fastest particle within 2.3e-8; bounds 1e-2 and 1e-6.  With the walk seeded per rank the
+    mean velocity had differed by 27 %."""
+    text = open(os.path.join(ROOT, "scenes", "fpp_smoke.toml")).read()
+    assert "end_time = 0.025" in text and 'dispersion = "random-walk"' in text
+    scene = write(str(tmp_path), text.replace("end_time = 0.025", "end_time = 0.02"), "s.toml")
+    runs = {}
+    for n in (1, 2, 3):
+        out = str(tmp_path / f"r{n}")
+        p = subprocess.run([*_mpirun(n), sys.executable, "-m", "coupling", "run", scene,
+                            "-o", out], env=_child_env(), cwd=ROOT, stdin=subprocess.DEVNULL,
+                           capture_output=True, text=True, timeout=1200)
+        assert p.returncode == 0, (n, p.stderr[-3000:])
+        with open(os.path.join(out, "history.csv")) as f:
+            rows = list(csv.DictReader(f))
+        runs[n] = (rows, json.load(open(os.path.join(out, "summary.json"))))
+    rows1, s1 = runs[1]
+    assert s1["dispersion_eddies"] > 100 and s1["particles"] > 50
+
+    def column(rows, key):
+        return np.array([float(r[key] or "nan") for r in rows])
+
+    for n in (2, 3):
+        rows, s = runs[n]
+        assert len(rows) == len(rows1) and s["ranks"] == n
+        for key in ("particles", "inserted", "dispersion_eddies", "particles_removed",
+                    "impacts"):
+            assert s.get(key) == s1.get(key), (n, key)
+        for key, bound in (("vx_mean", 1e-2), ("vy_mean", 1e-2), ("vz_mean", 1e-2),
+                           ("v_max", 1e-6)):
+            a, b = column(rows1, key), column(rows, key)
+            assert np.nanmax(np.abs(b - a)) <= bound * np.nanmax(np.abs(a)), (n, key)
+
+
 def test_an_error_on_one_rank_ends_every_rank(tmp_path):
     """Under MPI an error that only one rank meets (the others wait in a collective call) ends
     the whole job with the error's exit code and that rank's one-line message, instead of
     leaving the other ranks spinning (``cli._fail`` aborts)."""
-    import shutil
-    import subprocess
-    import sys
-
-    here = os.path.dirname(sys.executable)  # the venv's own launcher (MPICH), else Debian's
-    mpirun = (os.path.join(here, "mpirun") if os.path.exists(os.path.join(here, "mpirun"))
-              else shutil.which("mpirun"))
     code = ("import fem_fluid\n"
             "from coupling import cli\n"
             "from fem_fluid import _dolfinx as dx\n"
@@ -318,12 +452,7 @@ def test_an_error_on_one_rank_ends_every_rank(tmp_path):
             "if comm.rank == 1:\n"
             "    cli._fail(comm, 2, 'scene error: particles.insert[0].rate = -1: must be >= 0')\n"
             "comm.barrier()\n")
-    # not the MPI job's variables this process may have inherited (pytest-xdist's workers are
-    # started by an MPI process): with them the child mpirun fails at once, silently
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("OMPI_", "PMIX_", "OPAL_", "PRTE_", "PMI_", "HYDRA_"))}
-    env.update(PYTHONPATH=ROOT, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    p = subprocess.run([mpirun, "-n", "2", sys.executable, "-c", code], env=env,
+    p = subprocess.run([*_mpirun(2), sys.executable, "-c", code], env=_child_env(),
                        stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, (p.returncode, p.stderr[-2000:])
     assert "vansdem: [rank 1] scene error: particles.insert[0].rate = -1" in p.stderr
