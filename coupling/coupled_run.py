@@ -326,7 +326,6 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
                     nonlocal last
                     # the monitors from t = 0 (the seed's Fig. 8 starts there): whether the flow
                     # is stationary when the particles start is read off this part of the history
-                    courant(cm.fluid)
                     recorder.record(cm.fluid.t).update(_particle_columns(dem, cm))
                     now = time.perf_counter()
                     if now - last >= sc.scene.progress_interval or i == total:
@@ -341,7 +340,6 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
                 summary["wall_spinup_s"] = time.perf_counter() - t_spin  # in wall_coupled_s.fluid
                 write(dem.t)
             last = loop0 = time.perf_counter()
-            courant.phase()
             above = 0  # consecutive steps with the exchange amplifying (a dense start may expand)
             for n in range(first, n_steps + 1):
                 for ins in inserters:  # split over ranks: each inserts the same, keeps its own

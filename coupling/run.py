@@ -143,21 +143,19 @@ class _Recorder:
 
 class CourantCheck:
     """The cell Courant number |u| dt / h (:meth:`fem_fluid.FluidSolver.courant`) of the first
-    fluid steps of each phase (spin-up, coupled) and at each output, against
-    ``scene.courant_max``: the implicit step stays stable above it, but a front or an eddy then
-    crosses several cells a step unresolved.  A warning once, or with ``courant_check =
-    "refuse"`` exit 2; the largest value seen goes into the summary (``courant_max_seen``)."""
+    fluid steps and at each output, against ``scene.courant_max``: the implicit step stays
+    stable above it, but a front or an eddy then crosses several cells a step unresolved.  A
+    warning once, or with ``courant_check = "refuse"`` exit 2; the largest value seen goes into
+    the summary (``courant_max_seen``).  Not in a coupled scene's spin-up: a march to the
+    developed flow, whose large steps (``coupling.spinup_dt``) are meant."""
 
-    FIRST = 5  # steps of each phase
+    FIRST = 5  # steps checked at the start
 
     def __init__(self, sc: Scene, say):
         self.limit, self.mode, self.say = sc.scene.courant_max, sc.scene.courant_check, say
         self.seen = 0.0
         self._left = self.FIRST
         self._warned = False
-
-    def phase(self) -> None:
-        self._left = self.FIRST
 
     def __call__(self, solver, output: bool = False) -> None:
         """After a step (collective)."""
@@ -171,8 +169,8 @@ class CourantCheck:
         msg = (f"t = {solver.t:.5g}: the cell Courant number |u| dt / h reached {c:.3g} (dt = "
                f"{solver._dt_prev:.4g} s), above scene.courant_max = {self.limit:g}")
         if self.mode == "refuse":
-            raise SceneError(f"scene.courant_max = {self.limit:g}: {msg}; reduce fluid.dt (or "
-                             "coupling.spinup_dt), or raise courant_max")
+            raise SceneError(f"scene.courant_max = {self.limit:g}: {msg}; reduce fluid.dt, or "
+                             "raise courant_max")
         if not self._warned:
             self.say(f"[vansdem] warning: {msg}: a front crosses {c:.0f} cells a step "
                      "unresolved; reduce fluid.dt, or set scene.courant_check = 'refuse' to stop "

@@ -43,8 +43,8 @@ COURANT_CHECKS = ("warn", "refuse", "off")
 @dataclass(frozen=True)
 class SceneSection:
     """``[scene]``: name, run length, output and (coupled scenes) checkpoints; the cell Courant
-    number of the first fluid steps (and at each output) against ``courant_max``:
-    ``courant_check`` "warn" (once), "refuse" (exit 2) or "off"."""
+    number of the first fluid steps (and at each output; not in a coupled scene's spin-up)
+    against ``courant_max``: ``courant_check`` "warn" (once), "refuse" (exit 2) or "off"."""
 
     name: str = "scene"
     output_dir: str = ""

@@ -547,3 +547,26 @@ def test_sweep_jobs_run_cases_side_by_side_and_name_the_one_that_failed(tmp_path
     assert va < vb < 0  # the more viscous liquid lets the sphere fall more slowly
     assert (tmp_path / "a" / "scene.toml").read_text() == text
     assert sum("started" in m for m in said) == 3 and sum("finished" in m for m in said) == 2
+
+
+def test_a_step_far_above_the_cells_courant_number_is_warned_about_or_refused(tmp_path, capsys):
+    """DFG 2D-1 at level 0 from rest, one step: dt = 1 s makes the cell Courant number
+    |u| dt / h far above scene.courant_max = 10 (a warning, or exit 2 with courant_check =
+    "refuse"); dt = 1 ms stays below it without a word."""
+    def run(dt, extra=""):
+        text = scene_text(**{"level = 2": "level = 0",
+                             "steady = true": f"steady = false\ndt = {dt}",
+                             'name = "dfg_2d1"': f'name = "c"\nend_time = {dt}{extra}'})
+        code = cli.main(["run", write(str(tmp_path), text), "-o", str(tmp_path / "out")])
+        out = capsys.readouterr()
+        return code, out.out + out.err
+
+    code, said = run(1.0)
+    assert code == 0 and "warning" in said and "scene.courant_max = 10" in said, said
+    seen = json.load(open(tmp_path / "out" / "summary.json"))["courant_max_seen"]
+    assert seen > 10
+    code, said = run(1.0, '\ncourant_check = "refuse"')
+    assert code == 2 and "scene.courant_max = 10" in said and "Traceback" not in said, said
+    code, said = run(0.001)
+    assert code == 0 and "warning" not in said
+    assert 0 < json.load(open(tmp_path / "out" / "summary.json"))["courant_max_seen"] < 10
