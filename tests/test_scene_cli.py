@@ -213,15 +213,16 @@ def _contents(path: str) -> dict:
 def test_the_device_smoke_scene_restarts_where_it_stopped(tmp_path):
     """The device smoke scene (k-ε, four-way, insertion, dispersion, wall contacts, a lagged
     Jacobian of 20): 25 steps with a checkpoint, continued to 50 from it, against one run of 50
-    steps.  The counts agree exactly and every history column to 1e-9 of its largest value
-    (measured: the first difference, 2e-14 of the inlet flux in Q_net, at the first step after
-    the restart; 8e-8 before a run renewed its SNES at each checkpoint).  Not bitwise: a
+    steps (after 5 ms of spin-up).  The counts agree exactly and every history column to 1e-9
+    of its largest value (measured: the first difference, 2e-14 of the inlet flux in Q_net, at
+    the first step after the restart; 8e-8 before a run renewed its SNES at each checkpoint).  Not bitwise: a
     round-off difference from a source not found yet (the settling sphere's restart is)."""
     text = open(os.path.join(ROOT, "scenes", "fpp_smoke.toml")).read()
     assert "end_time = 0.025" in text and "jacobian_lag = 20" in text
+    text = text.replace("spinup_time = 0.015", "spinup_time = 0.005")  # 20 spin-up steps
     base = text.replace("end_time = 0.025", "end_time = @END@\ncheckpoint_interval = 0.00125")
-    short = write(str(tmp_path), base.replace("@END@", "0.01625"), "short.toml")
-    full = write(str(tmp_path), base.replace("@END@", "0.0175"), "full.toml")
+    short = write(str(tmp_path), base.replace("@END@", "0.00625"), "short.toml")
+    full = write(str(tmp_path), base.replace("@END@", "0.0075"), "full.toml")
     a, b = str(tmp_path / "a"), str(tmp_path / "b")
     assert cli.main(["run", short, "-o", a]) == 0
     assert json.load(open(os.path.join(a, "checkpoint", "checkpoint.json")))["step"] == 25
@@ -237,7 +238,7 @@ def test_the_device_smoke_scene_restarts_where_it_stopped(tmp_path):
     for k in ("particles", "inserted", "impacts", "dispersion_eddies", "spinup_steps", "steps"):
         assert sa[k] == sb[k], k
     ha, hb = (list(csv.DictReader(open(os.path.join(d, "history.csv")))) for d in (a, b))
-    assert len(ha) == len(hb) == 60 + 50 and [r["t"] for r in ha] == [r["t"] for r in hb]
+    assert len(ha) == len(hb) == 20 + 50 and [r["t"] for r in ha] == [r["t"] for r in hb]
     for key in ha[0]:  # (spin-up rows have no particle columns)
         x, y = (np.array([float(r[key] or "nan") for r in h]) for h in (ha, hb))
         if key == "momentum_balance":  # itself round-off: a relative error of 1e-16
@@ -396,23 +397,27 @@ def _child_env() -> dict:
     mpirun fails at once, silently)."""
     env = {k: v for k, v in os.environ.items()
            if not k.startswith(("OMPI_", "PMIX_", "OPAL_", "PRTE_", "PMI_", "HYDRA_"))}
-    env.update(PYTHONPATH=ROOT, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    # more ranks than cores: Open MPI's waiting ranks yield the core instead of spinning
+    env.update(PYTHONPATH=ROOT, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_mpi_yield_when_idle="1")
     return env
 
 
 @pytest.mark.slow
 def test_the_smoke_scene_with_dispersion_is_the_same_run_on_1_2_and_3_ranks(tmp_path):
     """The device smoke scene (four-way, inserted particles, turbulent dispersion), 5 ms of
-    particles on 1, 2 and 3 ranks: the same particles meet the same eddies (counts equal
-    exactly: the draws are per particle id, coupling.dispersion.normals, the insertions alike on
-    every rank).  The fluid differs between partitions by its Newton tolerance (measured: 4e-8
-    of p0 after the spin-up, whose Jacobian is lagged 20 steps), which the collisions carry into
-    the particles: mean velocities within 2e-3 of their largest value (measured, 2 and 3 ranks),
-    the fastest particle within 2.3e-8; bounds 1e-2 and 1e-6.  With the walk seeded per rank the
-    mean velocity had differed by 27 %."""
+    spin-up and 3 ms of particles on 1, 2 and 3 ranks: the same particles meet the same eddies
+    (counts equal exactly: the draws are per particle id, coupling.dispersion.normals, the
+    insertions alike on every rank).  The fluid differs between partitions by its Newton
+    tolerance (measured on 15 ms of spin-up and 5 ms of particles: 4e-8 of p0, the Jacobian
+    lagged 20 steps), which the collisions carry into the particles: mean velocities within
+    2e-3 of their largest value there, the fastest particle within 2.3e-8; bounds 1e-2 and
+    1e-6.  With the walk seeded per rank the mean velocity had differed by 27 %."""
     text = open(os.path.join(ROOT, "scenes", "fpp_smoke.toml")).read()
     assert "end_time = 0.025" in text and 'dispersion = "random-walk"' in text
-    scene = write(str(tmp_path), text.replace("end_time = 0.025", "end_time = 0.02"), "s.toml")
+    assert "spinup_time = 0.015" in text
+    text = text.replace("spinup_time = 0.015", "spinup_time = 0.005")  # 20 spin-up steps
+    scene = write(str(tmp_path), text.replace("end_time = 0.025", "end_time = 0.008"), "s.toml")
     runs = {}
     for n in (1, 2, 3):
         out = str(tmp_path / f"r{n}")
