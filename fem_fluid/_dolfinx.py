@@ -18,6 +18,12 @@ import os
 # from one load to the next (Debian 12's and 13's DOLFINx use it): one thread makes a partition,
 # and with it a parallel run, repeatable
 os.environ.setdefault("SCOTCH_PTHREAD_NUMBER", "1")
+# processes that share the cores (MPI ranks, pytest-xdist's workers): an idle OpenMP (GOMP)
+# worker spins after each parallel region and takes the core another process needs (two
+# workers' long tests ran about 2x slower); libgomp reads this when it loads, with DOLFINx
+if (int(os.environ.get("OMPI_COMM_WORLD_SIZE") or os.environ.get("PMI_SIZE") or 1) > 1
+        or "PYTEST_XDIST_WORKER" in os.environ):
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 try:  # the 0.11 wheel orders its MPI ahead of the compiled bindings
     import dolfinx_solver  # noqa: F401
