@@ -629,6 +629,8 @@ def check(sc: Scene) -> None:
     if sc.particles is not None:  # coupled: the particles run in time (a steady fluid is held)
         if sc.scene.end_time <= 0:
             raise SceneError("scene.end_time: a coupled scene needs end_time > 0")
+        _req(dt > 0, "fluid.dt", dt, "must be > 0: a coupled scene's fluid.dt is its coupling "
+             "step (also with a steady fluid)")
         if dt > sc.scene.end_time:
             raise SceneError(f"fluid.dt = {dt}: larger than scene.end_time = "
                              f"{sc.scene.end_time} (the coupling step)")

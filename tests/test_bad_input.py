@@ -267,6 +267,8 @@ CASES = [
      ["sections[0]", "'w'"]),
     ("end-time-within-spinup", "bed", {'mode = "two-way"': 'mode = "two-way"\nspinup_time = 0.006'},
      ["scene.end_time", "coupling.spinup_time"]),
+    ("coupled-steady-without-dt", "bed", {"dt = 2.0e-4": "steady = true"},
+     ["fluid.dt", "coupling step"]),
     ("coupled-end-not-whole-steps", "bed", {"end_time = 0.006": "end_time = 0.0061"},
      ["scene.end_time - coupling.spinup_time", "whole number"]),
 ]
