@@ -39,7 +39,8 @@ def region_samples(region) -> np.ndarray:
     t2 = np.cross(n, t1)
     phi = np.linspace(0, 2 * np.pi, 16, endpoint=False)
     rim = 0.99 * region.radius * (np.outer(np.cos(phi), t1) + np.outer(np.sin(phi), t2))
-    return np.asarray(region.centre, float) + np.vstack([np.zeros(3), rim]) + 1e-3 * region.radius * n
+    into = 1e-3 * region.radius * n
+    return np.asarray(region.centre, float) + np.vstack([np.zeros(3), rim]) + into
 
 
 def _refuse_outside(key: str, X: np.ndarray, ok: np.ndarray, what: str, box) -> None:
