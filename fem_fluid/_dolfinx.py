@@ -19,8 +19,8 @@ import os
 # and with it a parallel run, repeatable
 os.environ.setdefault("SCOTCH_PTHREAD_NUMBER", "1")
 # processes that share the cores (MPI ranks, pytest-xdist's workers): an idle OpenMP (GOMP)
-# worker spins after each parallel region and takes the core another process needs (two
-# workers' long tests ran about 2x slower); libgomp reads this when it loads, with DOLFINx
+# worker spins after each parallel region and takes the core another process needs
+# (docs/platforms.md); libgomp reads this when it loads, with DOLFINx
 if (int(os.environ.get("OMPI_COMM_WORLD_SIZE") or os.environ.get("PMI_SIZE") or 1) > 1
         or "PYTEST_XDIST_WORKER" in os.environ):
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")

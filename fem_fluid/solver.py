@@ -400,8 +400,7 @@ class FluidSolver:
         """Continue with a new SNES (and a fresh Jacobian at the next step), as a solver
         restored from a checkpoint starts: a lagged Jacobian's age and PETSc's lag counter are
         not in a checkpoint, so a run renews its SNES at every checkpoint and its restart
-        continues with the same Newton iterations (on the device scene the first difference
-        fell from 8e-8 to 2e-14)."""
+        continues with the same Newton iterations (docs/reliability.md)."""
         self.snes.destroy()
         self.snes = self._new_snes()
         self._jacobian_key = None
