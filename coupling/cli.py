@@ -69,9 +69,7 @@ def _run(args) -> int:
         return _fail(comm, 130, "interrupted: stopped at once (no summary written)")
     except DEMDiverged as e:
         return _fail(comm, 3, f"DEM error: {e}")
-    except FluidOptionError as e:
-        return _fail(comm, 2, f"scene error: {e}")
-    except (CouplingError, MeshError, DEMError) as e:
+    except (CouplingError, MeshError, DEMError, FluidOptionError) as e:  # before FluidError
         return _fail(comm, 2, f"scene error: {e}")
     except FluidError as e:
         return _fail(comm, 3, f"fluid solver error: {e}")

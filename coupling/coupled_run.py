@@ -224,17 +224,17 @@ def _cell_to_particle_volume(cell_volume, particles, comm) -> float:
     return float(np.median(cells) / v_p)
 
 
-def _fields_name(out: str, restart: str | None, comm) -> str:
-    """``fields``, or for a restart into a folder that has a fields file already
-    ``fields_restartNNNNNN`` (its first step): the frames written before the restart stay
-    where they are, and the two files together hold every frame once."""
+def _fields_name(out: str, restarted: dict | None, comm) -> str:
+    """``fields``, or for a restart (``restarted``: its checkpoint's manifest) into a folder
+    that has a fields file already ``fields_restartNNNNNN`` (its first step): the frames
+    written before the restart stay where they are, and the two files together hold every
+    frame once."""
     name = "fields"
-    if restart:
-        step = checkpoint.manifest(restart, comm)["step"]
+    if restarted:
         there = comm.rank == 0 and any(os.path.exists(os.path.join(out, f"fields{e}"))
                                        for e in (".xdmf", ".bp"))
         if comm.bcast(there, root=0):
-            name = f"fields_restart{step + 1:06d}"
+            name = f"fields_restart{restarted['step'] + 1:06d}"
     return name
 
 
@@ -251,6 +251,9 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     cm = CouplingManager(tm.mesh, tm.facet_tags, tm.facet_names, fl.params, fl.boundaries, dem, cfg)
     recorder.solver = cm.fluid
     check_placement(sc, inserters, cm.loc, comm)
+    restarted = checkpoint.manifest(restart, comm) if restart else None
+    if restarted:
+        check_restart(restart, restarted.get("scene"), sc, allow_changed)
     N, dt_p = cm.sub_steps(dt_f)
     say(f"[vansdem] coupled ({cfg.mode}): {dem.particles.n_alive} particles, fluid "
         f"{cm.fluid.num_dofs} dofs, dt_f = {dt_f:.4g} s = {N} x dt_p {dt_p:.4g} s, forces "
@@ -266,7 +269,7 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     extra = ()
     if cm.two_way:  # what the fluid sees of the particles
         extra = (cm.vf.alpha, cm.vf.fluid_terms()[0])
-    fields = FieldOutput(cm.fluid, os.path.join(out, _fields_name(out, restart, comm)),
+    fields = FieldOutput(cm.fluid, os.path.join(out, _fields_name(out, restarted, comm)),
                          extra=extra)
     pdir = os.path.join(out, "particles")
     if comm.rank == 0:
@@ -306,8 +309,6 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     try:
         with stop:
             if restart:
-                check_restart(restart, checkpoint.manifest(restart, comm).get("scene"), sc,
-                              allow_changed)
                 man = checkpoint.load(restart, cm, inserters)
                 for k in ("spinup_steps", "wall_spinup_s"):  # the summary counts from t = 0
                     if man.get(k) is not None:
