@@ -15,6 +15,19 @@ BASES = {"dfg": os.path.join(ROOT, "scenes", "dfg_2d1.toml"),
          "bed": os.path.join(ROOT, "scenes", "packed_bed.toml")}
 APPEND = object()  # key of an edit that appends its text to the scene
 
+
+def _insert(*lines: str, region: str = "lower = [0, 0, 0]\nupper = [0.01, 0.01, 0.005]",
+            velocity: str = "[0, 0, 1]", d: str = "5.0e-4", kind: str = "constant") -> dict:
+    """An edit appending one [[particles.insert]] to the bed: a box at its bottom, 10/s at
+    1 m/s upwards, 0.5 mm spheres, unless ``lines`` (key = value) or the arguments say
+    otherwise (a line's key replaces the default's; ``region=""``, ``velocity=""``: none)."""
+    table = {"rate": "10.0", **({"velocity": velocity} if velocity else {})}
+    for line in [*region.splitlines(), *lines]:
+        key, value = line.split(" = ", 1)
+        table[key] = value
+    body = "".join(f"{k} = {v}\n" for k, v in table.items())
+    return {APPEND: f'[[particles.insert]]\n{body}size = {{ kind = "{kind}", d = {d} }}\n'}
+
 # (id, base, {old: new} replaced once each (APPEND: appended; None: cut from old to the end),
 #  [words the message must hold])
 CASES = [
@@ -189,47 +202,27 @@ CASES = [
     ("plane-zero-normal", "bed", {"gravity = [0.0, 0.0, 0.0]":
                                   "gravity = [0.0, 0.0, 0.0]\nplanes = [{ point = [0, 0, 0], normal = [0, 0, 0] }]"},
      ["particles.planes[0]", "non-zero normal"]),
-    ("insert-no-region", "bed", {APPEND: '[[particles.insert]]\nrate = 100.0\nvelocity = [0, 0, 1]\n'
-                                         'size = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-no-region", "bed", _insert("rate = 100.0", region=""),
      ["particles.insert[0].region", "one of"]),
-    ("insert-two-regions", "bed", {APPEND: '[[particles.insert]]\nrate = 100.0\nvelocity = [0, 0, 1]\n'
-                                           'lower = [0, 0, 0]\nupper = [0.01, 0.01, 0.005]\nradius = 1.0e-3\n'
-                                           'size = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-two-regions", "bed", _insert("rate = 100.0", "radius = 1.0e-3"),
      ["particles.insert[0].region", "one of"]),
-    ("insert-box-inverted", "bed", {APPEND: '[[particles.insert]]\nrate = 100.0\nvelocity = [0, 0, 1]\n'
-                                            'lower = [0.01, 0, 0]\nupper = [0.0, 0.01, 0.005]\n'
-                                            'size = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-box-inverted", "bed", _insert("rate = 100.0", region="lower = [0.01, 0, 0]\nupper = [0.0, 0.01, 0.005]"),
      ["particles.insert[0].lower/upper", "lower < upper"]),
-    ("insert-rate-zero", "bed", {APPEND: '[[particles.insert]]\nrate = 0.0\nvelocity = [0, 0, 1]\n'
-                                         'lower = [0, 0, 0]\nupper = [0.01, 0.01, 0.005]\n'
-                                         'size = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-rate-zero", "bed", _insert("rate = 0.0"),
      ["particles.insert[0].rate", "> 0"]),
-    ("insert-seed-negative", "bed", {APPEND: '[[particles.insert]]\nrate = 10.0\nvelocity = [0, 0, 1]\n'
-                                             'lower = [0, 0, 0]\nupper = [0.01, 0.01, 0.005]\nseed = -4\n'
-                                             'size = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-seed-negative", "bed", _insert("seed = -4"),
      ["particles.insert[0].seed", ">= 0"]),
-    ("insert-spread-negative", "bed", {APPEND: '[[particles.insert]]\nrate = 10.0\nvelocity = [0, 0, 1]\n'
-                                               'lower = [0, 0, 0]\nupper = [0.01, 0.01, 0.005]\n'
-                                               'velocity_spread = -0.1\nsize = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-spread-negative", "bed", _insert("velocity_spread = -0.1"),
      ["particles.insert[0].velocity_spread", ">= 0"]),
-    ("insert-disk-radius-zero", "bed", {APPEND: '[[particles.insert]]\nrate = 10.0\nvelocity = [0, 0, 1]\n'
-                                                'centre = [0.005, 0.005, 0.002]\nnormal = [0, 0, 1]\nradius = 0.0\n'
-                                                'size = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-disk-radius-zero", "bed", _insert(region="centre = [0.005, 0.005, 0.002]\nnormal = [0, 0, 1]\nradius = 0.0"),
      ["particles.insert[0].radius", "> 0"]),
-    ("insert-disk-normal-zero", "bed", {APPEND: '[[particles.insert]]\nrate = 10.0\nvelocity = [0, 0, 1]\n'
-                                                'centre = [0.005, 0.005, 0.002]\nnormal = [0, 0, 0]\nradius = 1.0e-3\n'
-                                                'size = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-disk-normal-zero", "bed", _insert(region="centre = [0.005, 0.005, 0.002]\nnormal = [0, 0, 0]\nradius = 1.0e-3"),
      ["particles.insert[0].normal", "not all zero"]),
-    ("insert-boundary-without-speed", "bed", {APPEND: '[[particles.insert]]\nrate = 10.0\nboundary = "zmin"\n'
-                                                      'size = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-boundary-without-speed", "bed", _insert(region='boundary = "zmin"', velocity=""),
      ["particles.insert[0].speed", "> 0"]),
-    ("insert-size-kind", "bed", {APPEND: '[[particles.insert]]\nrate = 10.0\nvelocity = [0, 0, 1]\n'
-                                         'lower = [0, 0, 0]\nupper = [0.01, 0.01, 0.005]\n'
-                                         'size = { kind = "lognormal", d = 5.0e-4 }\n'},
+    ("insert-size-kind", "bed", _insert(kind="lognormal"),
      ["particles.insert[0]", "size.kind", "lognormal"]),
-    ("insert-size-negative", "bed", {APPEND: '[[particles.insert]]\nrate = 10.0\nvelocity = [0, 0, 1]\n'
-                                             'lower = [0, 0, 0]\nupper = [0.01, 0.01, 0.005]\n'
-                                             'size = { kind = "constant", d = -5.0e-4 }\n'},
+    ("insert-size-negative", "bed", _insert(d="-5.0e-4"),
      ["particles.insert[0]", "size.d", "> 0"]),
     # --- [coupling] -------------------------------------------------------------------------
     ("coupling-force-unknown", "bed", {'forces = ["drag:gidaspow", "pressure-gradient"]': 'forces = ["drag:ergun"]'},
@@ -308,16 +301,11 @@ MESH_CASES = [
     ("lattice-wholly-outside-mesh", "bed", {"lower = [0.0, 0.0, 0.01]\nupper = [0.01, 0.01, 0.03]":
                                             "lower = [0.02, 0.0, 0.01]\nupper = [0.03, 0.01, 0.03]"},
      ["particles.lattice[0]", "outside the mesh"]),
-    ("insert-box-outside-mesh", "bed", {APPEND: '[[particles.insert]]\nrate = 10.0\nvelocity = [0, 0, 1]\n'
-                                                'lower = [0, 0, 0.035]\nupper = [0.01, 0.01, 0.05]\n'
-                                                'size = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-box-outside-mesh", "bed", _insert(region="lower = [0, 0, 0.035]\nupper = [0.01, 0.01, 0.05]"),
      ["particles.insert[0]", "box sample point", "outside the mesh"]),
-    ("insert-disk-outside-mesh", "bed", {APPEND: '[[particles.insert]]\nrate = 10.0\nvelocity = [0, 0, 1]\n'
-                                                 'centre = [0.005, 0.005, 0.002]\nnormal = [0, 0, 1]\nradius = 0.02\n'
-                                                 'size = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-disk-outside-mesh", "bed", _insert(region="centre = [0.005, 0.005, 0.002]\nnormal = [0, 0, 1]\nradius = 0.02"),
      ["particles.insert[0]", "disk sample point", "outside the mesh"]),
-    ("insert-boundary-unknown", "bed", {APPEND: '[[particles.insert]]\nrate = 10.0\nboundary = "inlet"\nspeed = 1.0\n'
-                                                'size = { kind = "constant", d = 5.0e-4 }\n'},
+    ("insert-boundary-unknown", "bed", _insert("speed = 1.0", region='boundary = "inlet"', velocity=""),
      ["particles.insert[0].boundary", "inlet"]),
     ("particle-walls-unknown", "bed", {"gravity = [0.0, 0.0, 0.0]": 'gravity = [0.0, 0.0, 0.0]\nwalls = ["floor"]'},
      ["particles.walls", "floor"]),
