@@ -624,6 +624,9 @@ class FluidSolver:
              "stats": np.array([getattr(self.stats, k) for k in _COUNTED], dtype=float)}
         for i, h in enumerate(self._alpha_hist or ()):
             d[f"alpha_hist{i}"] = h.x.array.copy()
+        pen = self.bc.no_penetration
+        if pen is not None and pen.beta is not None:  # the next residual's, from the last Jacobian
+            d["penalty_beta"] = pen.beta.copy()
         ke = self.turbulence
         if ke is not None:
             for name in ("k", "eps", "k_n", "eps_n", "mu_t"):
@@ -645,6 +648,8 @@ class FluidSolver:
             setattr(self.stats, k, type(getattr(self.stats, k))(v))
         for i, h in enumerate(self._alpha_hist or ()):
             h.x.array[:] = d[f"alpha_hist{i}"]
+        if "penalty_beta" in d:
+            self.bc.no_penetration.beta = d["penalty_beta"].copy()
         ke = self.turbulence
         if ke is not None:
             for name in ("k", "eps", "k_n", "eps_n", "mu_t"):

@@ -13,6 +13,7 @@ import pytest
 
 from coupling import cli
 from coupling.scene import SceneError, load_scene
+from fem_fluid.solver import _COUNTED
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DFG = os.path.join(ROOT, "scenes", "dfg_2d1.toml")
@@ -213,10 +214,7 @@ def _contents(path: str) -> dict:
 def test_the_device_smoke_scene_restarts_where_it_stopped(tmp_path):
     """The device smoke scene (k-ε, four-way, insertion, dispersion, wall contacts, a lagged
     Jacobian of 20): 25 steps with a checkpoint, continued to 50 from it, against one run of 50
-    steps (after 5 ms of spin-up).  The counts agree exactly and every history column to 1e-9
-    of its largest value (measured: the first difference, 2e-14 of the inlet flux in Q_net, at
-    the first step after the restart; 8e-8 before a run renewed its SNES at each checkpoint).  Not bitwise: a
-    round-off difference from a source not found yet (the settling sphere's restart is)."""
+    steps (after 5 ms of spin-up): the same history, bitwise, and the same counts."""
     text = open(os.path.join(ROOT, "scenes", "fpp_smoke.toml")).read()
     assert "end_time = 0.025" in text and "jacobian_lag = 20" in text
     text = text.replace("spinup_time = 0.015", "spinup_time = 0.005")  # 20 spin-up steps
@@ -238,13 +236,26 @@ def test_the_device_smoke_scene_restarts_where_it_stopped(tmp_path):
     for k in ("particles", "inserted", "impacts", "dispersion_eddies", "spinup_steps", "steps"):
         assert sa[k] == sb[k], k
     ha, hb = (list(csv.DictReader(open(os.path.join(d, "history.csv")))) for d in (a, b))
-    assert len(ha) == len(hb) == 20 + 50 and [r["t"] for r in ha] == [r["t"] for r in hb]
-    for key in ha[0]:  # (spin-up rows have no particle columns)
-        x, y = (np.array([float(r[key] or "nan") for r in h]) for h in (ha, hb))
-        if key == "momentum_balance":  # itself round-off: a relative error of 1e-16
-            assert np.nanmax(x) < 1e-12 and np.nanmax(y) < 1e-12
-            continue
-        assert np.allclose(x, y, rtol=1e-9, atol=1e-9 * np.nanmax(np.abs(y)), equal_nan=True), key
+    assert len(ha) == len(hb) == 20 + 50
+    for ra, rb in zip(ha, hb):  # every column as written (12 digits)
+        assert ra == rb, (ra["t"], {k: (ra[k], rb[k]) for k in ra if ra[k] != rb[k]})
+    # bitwise: the whole state at step 50 (both wrote a checkpoint there), all but wall times
+    ca, cb = (os.path.join(d, "checkpoint") for d in (a, b))
+    ja, jb = (json.load(open(os.path.join(c, "checkpoint.json"))) for c in (ca, cb))
+    assert ja["step"] == 50 and {k: v for k, v in ja.items() if k != "wall_spinup_s"} == {
+        k: v for k, v in jb.items() if k != "wall_spinup_s"}
+    names = sorted(f for f in os.listdir(ca) if f.endswith(".npz"))
+    assert names == sorted(f for f in os.listdir(cb) if f.endswith(".npz")) and len(names) == 2
+    for f in names:
+        za, zb = (np.load(os.path.join(c, f)) for c in (ca, cb))
+        assert sorted(za.files) == sorted(zb.files), f
+        for k in za.files:
+            x, y = za[k], zb[k]
+            if k == "mgr_times":
+                continue
+            if k == "stats":  # (solves, Newton and linear iterations, wall time, ...)
+                x, y = (np.delete(z, _COUNTED.index("wall_s")) for z in (x, y))
+            assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), (f, k)
 
 
 def test_a_restart_whose_scene_changed_is_refused_naming_the_key(tmp_path, capsys):
