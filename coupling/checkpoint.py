@@ -52,7 +52,6 @@ def save(directory: str, cm, inserters, step: int, extra: dict | None = None) ->
         for f in glob.glob(os.path.join(directory, ".tmp-*")):
             os.unlink(f)
     comm.barrier()
-    cm.fluid.renew_snes()  # the next step starts as a restart from here does
 
 
 def _dem_file(step: int, comm) -> str:

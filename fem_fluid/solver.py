@@ -275,7 +275,9 @@ class FluidSolver:
         self._force_tag = None
         self._flux_forms: dict = {}
         self._volume_form = None
-        self._jacobian_key = None
+        self._jacobian_key = None  # (dt, BDF weights) the kept Jacobian was built with
+        self._jacobian_age = 0  # the requests since it was built (0: none built yet)
+        self._full_newton = False  # every request builds (a step with a new dt, a retry)
         if params.turbulence != "none":
             self.turbulence = self._turbulence_model(u, a)
         self._setup_snes()
@@ -358,11 +360,9 @@ class FluidSolver:
         self.preset = preset
         if self.bc.no_penetration is not None and preset != "direct":
             self.bc.no_penetration.kappa = KAPPA_ITERATIVE
+        # (a jacobian_lag is kept by _assemble_J, not by PETSc's lag options: its count and the
+        # lagged matrix then go into a checkpoint, and a restart continues bitwise)
         opts = {"snes_type": "newtonls", "snes_linesearch_type": "basic"}
-        if so.jacobian_lag > 1:  # modified Newton: keep Jacobian and factorisation across steps
-            opts.update(snes_lag_jacobian=so.jacobian_lag, snes_lag_jacobian_persists=True,
-                        snes_lag_preconditioner=so.jacobian_lag,
-                        snes_lag_preconditioner_persists=True)
         if preset == "direct":
             opts.update(ksp_type="preonly", pc_type="lu", pc_factor_mat_solver_type="mumps")
             if not petsc_has("lu", "mumps"):
@@ -395,15 +395,6 @@ class FluidSolver:
         for k, v in self._opts.items():
             opts[prefix + k] = "" if v is None else (str(v).lower() if isinstance(v, bool) else v)
         self.snes = self._new_snes()
-
-    def renew_snes(self) -> None:
-        """Continue with a new SNES (and a fresh Jacobian at the next step), as a solver
-        restored from a checkpoint starts: a lagged Jacobian's age and PETSc's lag counter are
-        not in a checkpoint, so a run renews its SNES at every checkpoint and its restart
-        continues with the same Newton iterations (docs/reliability.md)."""
-        self.snes.destroy()
-        self.snes = self._new_snes()
-        self._jacobian_key = None
 
     def _new_snes(self):
         so = self.params.solver
@@ -458,10 +449,23 @@ class FluidSolver:
         pen = self.bc.no_penetration
         if pen is not None:
             if pen.beta is None:  # its scale comes from the Jacobian, not assembled yet
-                self._assemble_J(snes, x, self.A, self.A)
+                self._jacobian_age = 1
+                self._build_J(x, self.A)
             pen.add_residual(b, self.w.x.array)
 
     def _assemble_J(self, snes, x, A, P):
+        """The Jacobian at x, or, with ``jacobian_lag`` > 1, the last one kept (modified
+        Newton): rebuilt at every lag-th request, counted across solves, and at every request
+        of a solve that asks for a full Newton.  A matrix left untouched keeps its PETSc state,
+        so the preconditioner (the factorisation) is not set up again either."""
+        lag = self.params.solver.jacobian_lag
+        if lag > 1 and not self._full_newton and 0 < self._jacobian_age < lag:
+            self._jacobian_age += 1
+            return
+        self._jacobian_age = 1
+        self._build_J(x, A)
+
+    def _build_J(self, x, A):
         self._sync(x)
         dx.assemble_matrix(A, self.J_form, self.bcs)
         pen = self.bc.no_penetration
@@ -470,14 +474,6 @@ class FluidSolver:
             pen.add_jacobian(A)
 
     # --- solving ----------------------------------------------------------------------------------
-    def _set_lag(self, lag: int) -> None:
-        """Jacobian/preconditioner lag through the options database (petsc4py 3.18-3.25 have no
-        setter for it)."""
-        opts = PETSc.Options()
-        for k in ("snes_lag_jacobian", "snes_lag_preconditioner"):
-            opts[self.options_prefix + k] = lag
-        self.snes.setFromOptions()
-
     def _solve(self):
         dx.set_bc(self.x, self.bcs)
         self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
@@ -558,8 +554,7 @@ class FluidSolver:
         # a lagged Jacobian is only good for the dt and BDF weights it was built with
         key = (dt, *coeffs)
         fresh = self.params.solver.jacobian_lag > 1 and key != self._jacobian_key
-        if fresh:
-            self._set_lag(1)
+        self._full_newton = fresh
         self._jacobian_key = key
         guess = self.w.x.array.copy()
         try:
@@ -569,8 +564,7 @@ class FluidSolver:
                 if self.params.solver.jacobian_lag == 1 or fresh:
                     raise
                 # modified Newton failed on its stale Jacobian: once more with fresh ones
-                fresh = True
-                self._set_lag(1)
+                fresh = self._full_newton = True
                 self.w.x.array[:] = guess
                 its = self._solve()
                 self.stats.jacobian_retries += 1
@@ -580,8 +574,7 @@ class FluidSolver:
             self.bc.update(self.t)
             raise SolveDiverged(str(e)) from e
         finally:
-            if fresh:
-                self._set_lag(self.params.solver.jacobian_lag)
+            self._full_newton = False
         self.w_nm1.x.array[:] = self.w_n.x.array
         self.w_n.x.array[:] = self.w.x.array
         if self.turbulence is not None:  # segregated: k and ε on the new velocity, then μ_t
@@ -627,6 +620,10 @@ class FluidSolver:
         pen = self.bc.no_penetration
         if pen is not None and pen.beta is not None:  # the next residual's, from the last Jacobian
             d["penalty_beta"] = pen.beta.copy()
+        if self.params.solver.jacobian_lag > 1 and self._jacobian_age:  # the kept Jacobian
+            for k, v in zip(("indptr", "indices", "values"), self.A.getValuesCSR()):
+                d[f"jacobian_{k}"] = v.copy()
+            d["jacobian_kept"] = np.array([self._jacobian_age, *(self._jacobian_key or ())])
         ke = self.turbulence
         if ke is not None:
             for name in ("k", "eps", "k_n", "eps_n", "mu_t"):
@@ -650,6 +647,11 @@ class FluidSolver:
             h.x.array[:] = d[f"alpha_hist{i}"]
         if "penalty_beta" in d:
             self.bc.no_penetration.beta = d["penalty_beta"].copy()
+        if "jacobian_values" in d:  # the same matrix, so the same factorisation next
+            self.A.setValuesCSR(*(d[f"jacobian_{k}"] for k in ("indptr", "indices", "values")))
+            self.A.assemble()
+            age, *key = d["jacobian_kept"].tolist()
+            self._jacobian_age, self._jacobian_key = int(age), (tuple(key) or None)
         ke = self.turbulence
         if ke is not None:
             for name in ("k", "eps", "k_n", "eps_n", "mu_t"):

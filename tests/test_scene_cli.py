@@ -328,9 +328,12 @@ def test_results_are_strict_json_with_the_users_umask_and_broken_checkpoints_are
 
 
 def _settling_long(folder):
-    """The settling sphere for 60 steps, output every 2, a checkpoint every 10."""
+    """The settling sphere for 60 steps, output every 2, a checkpoint every 10, and a Jacobian
+    kept for 7 Newton iterations (a signal's checkpoint then falls in the middle of its life)."""
     text = open(os.path.join(ROOT, "scenes", "settling_sphere.toml")).read()
     text = text.replace("end_time = 0.1", "end_time = 0.12\ncheckpoint_interval = 0.02")
+    assert text.count("\n[particles]\n") == 1
+    text = text.replace("\n[particles]\n", "\n[fluid.solver]\njacobian_lag = 7\n\n[particles]\n")
     return write(str(folder), text.replace("output_interval = 0.02", "output_interval = 0.004"))
 
 
