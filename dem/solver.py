@@ -173,7 +173,6 @@ class DEMSolver:
         self.pair_contacts = bool(pair_contacts)
         self.halo = halo
         self._carried = None  # pair histories handed over by migrate(), for the next rebuild
-        self._migrated_n = -1  # rows right after the last migrate()
         self.outlets = np.zeros((len(outlets), 8))
         for k, o in enumerate(outlets):
             if len(o) not in (2, 3):
@@ -442,15 +441,12 @@ class DEMSolver:
             need = self.halo.any(need)
         if need:
             self._check_materials()
-            # a hand-over alone keeps the forces (the migrants carry theirs); new particles
-            # need a force pass, as does a first list
-            keep = (self._forces_current and self._carried is not None
-                    and self.particles.n == self._migrated_n)
-            if self.halo is not None:
-                keep = not self.halo.any(not keep)
-            order = self._rebuild()
-            self._forces_current = keep
-            return order
+            # The forces of the last step stay (the migrants carry theirs) and inserted rows
+            # start at zero force, as LAMMPS's inserted atoms do (fix pour: f is zeroed only at
+            # the next force pass): a force pass here, at v_n instead of the step's v_{n+1/2},
+            # made a contact's course depend on when insertions and hand-overs came, and so on
+            # the rank count.  Only a first list needs the pass.
+            return self._rebuild()
         return None
 
     def _compute_forces(self, dt: float) -> None:
@@ -570,7 +566,6 @@ class DEMSolver:
         uk, first = np.unique(allk, return_index=True)
         self._carried = (uk, allf[first], allv[first])
         self._n_list = -1  # the list no longer matches the rows
-        self._migrated_n = ps.n
         if payload is None:
             return None
         return np.concatenate([pay[keep], got[:, c:]]).reshape((len(keep) + k,)
@@ -600,7 +595,6 @@ class DEMSolver:
             g = self.halo.n_ghost
             d["ghosts"] = pack(self.particles, np.arange(n, n + g), GHOST_FIELDS)
             d.update(self.halo.state())
-            d["migrated_n"] = np.int64(self._migrated_n)
             if self._carried is not None:
                 d["carried_keys"], d["carried_flip"], d["carried_vals"] = self._carried
         return d
@@ -651,7 +645,6 @@ class DEMSolver:
             self.particles.alive[n:n + g] = True
             self._carried = ((d["carried_keys"], d["carried_flip"], d["carried_vals"])
                              if "carried_keys" in d else None)
-            self._migrated_n = int(d["migrated_n"])
 
     # --- diagnostics --------------------------------------------------------------------------------
     def kinetic_energy(self) -> float:

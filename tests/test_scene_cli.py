@@ -422,11 +422,12 @@ def test_the_smoke_scene_with_dispersion_is_the_same_run_on_1_2_and_3_ranks(tmp_
     """The device smoke scene (four-way, inserted particles, turbulent dispersion), 5 ms of
     spin-up and 3 ms of particles on 1, 2 and 3 ranks: the same particles meet the same eddies
     (counts equal exactly: the draws are per particle id, coupling.dispersion.normals, the
-    insertions alike on every rank).  The fluid differs between partitions by its Newton
-    tolerance (measured on 15 ms of spin-up and 5 ms of particles: 4e-8 of p0, the Jacobian
-    lagged 20 steps), which the collisions carry into the particles: mean velocities within
-    2e-3 of their largest value there, the fastest particle within 2.3e-8; bounds 1e-2 and
-    1e-6.  With the walk seeded per rank the mean velocity had differed by 27 %."""
+    insertions alike on every rank), and the runs differ by round-off only, which the
+    collisions carry on (measured: the mean particle velocities within 1.2e-10 of their largest
+    value, the fastest particle within 7e-12, the probes' pressures within 3e-13, about the
+    history's 12 digits; bounds 1e-8, 1e-9 and 1e-10).  With the walk seeded per rank the mean
+    velocity had differed by 27 %; with a force pass after each insertion
+    (dem.solver.ensure_list), by 2.5e-4."""
     text = open(os.path.join(ROOT, "scenes", "fpp_smoke.toml")).read()
     assert "end_time = 0.025" in text and 'dispersion = "random-walk"' in text
     assert "spinup_time = 0.015" in text
@@ -454,8 +455,8 @@ def test_the_smoke_scene_with_dispersion_is_the_same_run_on_1_2_and_3_ranks(tmp_
         for key in ("particles", "inserted", "dispersion_eddies", "particles_removed",
                     "impacts"):
             assert s.get(key) == s1.get(key), (n, key)
-        for key, bound in (("vx_mean", 1e-2), ("vy_mean", 1e-2), ("vz_mean", 1e-2),
-                           ("v_max", 1e-6)):
+        for key, bound in (("vx_mean", 1e-8), ("vy_mean", 1e-8), ("vz_mean", 1e-8),
+                           ("v_max", 1e-9), ("p0", 1e-10), ("p1", 1e-10), ("p2", 1e-10)):
             a, b = column(rows1, key), column(rows, key)
             assert np.nanmax(np.abs(b - a)) <= bound * np.nanmax(np.abs(a)), (n, key)
 
