@@ -79,11 +79,10 @@ def manifest(directory: str, comm) -> dict:
     return man
 
 
-def load(directory: str, cm, inserters) -> dict:
-    """Restore the last complete checkpoint in ``directory`` into ``cm`` (and the inserters);
-    returns its manifest (with the step number)."""
+def load(directory: str, man: dict, cm, inserters) -> None:
+    """Restore the checkpoint in ``directory`` whose manifest (:func:`manifest`) is ``man``
+    into ``cm`` (and the inserters)."""
     comm = cm.comm
-    man = manifest(directory, comm)
     if man["ranks"] != comm.size:
         raise CouplingError(f"--restart {directory}: written on {man['ranks']} rank(s), this "
                             f"run has {comm.size}; restart with the same number")
@@ -106,4 +105,3 @@ def load(directory: str, cm, inserters) -> dict:
     cm.restore({k[4:]: v for k, v in arrays.items() if k.startswith("mgr_")})
     for ins, st in zip(inserters, man["inserters"]):
         ins.restore(st)
-    return man

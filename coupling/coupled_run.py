@@ -224,18 +224,21 @@ def _cell_to_particle_volume(cell_volume, particles, comm) -> float:
     return float(np.median(cells) / v_p)
 
 
-def _fields_name(out: str, restarted: dict | None, comm) -> str:
-    """``fields``, or for a restart (``restarted``: its checkpoint's manifest) into a folder
-    that has a fields file already ``fields_restartNNNNNN`` (its first step): the frames
-    written before the restart stay where they are, and the two files together hold every
-    frame once."""
-    name = "fields"
+def _fields_name(out: str, restarted: dict | None, comm) -> tuple[str, tuple | None]:
+    """(``fields``, None), or for a restart (``restarted``: its checkpoint's manifest) into a
+    folder that has a fields file already (``fields_restartNNNNNN``, its first step;
+    ``(fields.xdmf, the checkpoint's time)`` when that file is XDMF): the frames written before
+    the restart stay where they are, the index lists those up to the checkpoint and the
+    restart's (:class:`fem_fluid.io.XdmfIndex`)."""
+    name, continues = "fields", None
     if restarted:
-        there = comm.rank == 0 and any(os.path.exists(os.path.join(out, f"fields{e}"))
-                                       for e in (".xdmf", ".bp"))
-        if comm.bcast(there, root=0):
+        there = [os.path.exists(os.path.join(out, f"fields{e}")) for e in (".xdmf", ".bp")]
+        there = comm.bcast(there if comm.rank == 0 else None, root=0)
+        if any(there):
             name = f"fields_restart{restarted['step'] + 1:06d}"
-    return name
+        if there[0]:
+            continues = (os.path.join(out, "fields.xdmf"), float(restarted["t"]))
+    return name, continues
 
 
 def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wall0: float,
@@ -269,8 +272,8 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     extra = ()
     if cm.two_way:  # what the fluid sees of the particles
         extra = (cm.vf.alpha, cm.vf.fluid_terms()[0])
-    fields = FieldOutput(cm.fluid, os.path.join(out, _fields_name(out, restarted, comm)),
-                         extra=extra)
+    name, continues = _fields_name(out, restarted, comm)
+    fields = FieldOutput(cm.fluid, os.path.join(out, name), extra=extra, continues=continues)
     pdir = os.path.join(out, "particles")
     if comm.rank == 0:
         os.makedirs(pdir, exist_ok=True)
@@ -309,7 +312,8 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     try:
         with stop:
             if restart:
-                man = checkpoint.load(restart, cm, inserters)
+                man = restarted
+                checkpoint.load(restart, man, cm, inserters)
                 for k in ("spinup_steps", "wall_spinup_s"):  # the summary counts from t = 0
                     if man.get(k) is not None:
                         summary[k] = man[k]
@@ -426,7 +430,7 @@ def _close_coupled_run(cm, fields, recorder, hist_path, out, inserters, steps, d
                     "inserted": sum(i.inserted for i in inserters),
                     "insertion_missed": sum(i.missed for i in inserters),
                     "wall_total_s": time.perf_counter() - wall0,
-                    "fields": os.path.abspath(fields.filename),
+                    "fields": os.path.abspath(fields.series),
                     "particles_dir": os.path.abspath(os.path.join(out, "particles")),
                     "history": os.path.abspath(hist_path),
                     "impacts_file": os.path.abspath(impacts)})

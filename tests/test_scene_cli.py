@@ -210,6 +210,48 @@ def _contents(path: str) -> dict:
             for d, _, files in os.walk(path) for f in files}
 
 
+def _frames(path: str) -> dict:
+    """{series: [(time, HDF5 file of the values, of the mesh: "" for the file's own)]} of an
+    XDMF file."""
+    import xml.etree.ElementTree as ET
+
+    def file(item):
+        return "" if item is None else item.text.split(":")[0]
+
+    return {g.get("Name"): [(float(c.find("Time").get("Value")),
+                             file(c.find("Attribute/DataItem")),
+                             file(c.find("Geometry/DataItem"))) for c in g if c.tag == "Grid"]
+            for g in ET.parse(path).getroot().iter("Grid")
+            if g.get("CollectionType") == "Temporal"}
+
+
+def _check_restart_fields(a: str, b: str, t_restart: float, before: dict) -> None:
+    """The field files of a run restarted at ``t_restart`` into its own folder ``a`` (``before``:
+    the bytes of its fields.* files then) against those of the run never stopped ``b``.  XDMF:
+    fields.xdmf is the index of every frame of ``b``, each once and in order (with those the
+    first run wrote when it ended), the ones up to the restart in the untouched fields.h5, the
+    later in the restart's own file; VTX cannot be appended to: the frames go beside."""
+    summary = json.load(open(os.path.join(a, "summary.json")))
+    if "fields.xdmf" not in before:
+        for f, data in before.items():
+            assert _contents(os.path.join(a, f)) == data, f
+        assert os.path.basename(summary["fields"]).startswith("fields_restart")
+        return
+    assert _contents(os.path.join(a, "fields.h5")) == before["fields.h5"]
+    assert os.path.basename(summary["fields"]) == "fields.xdmf"
+    fa, fb = _frames(os.path.join(a, "fields.xdmf")), _frames(os.path.join(b, "fields.xdmf"))
+    assert fa.keys() == fb.keys() and fb
+    edge = t_restart * (1 + 1e-9)
+    for name, frames in fa.items():
+        times = [f[0] for f in frames]
+        assert times == sorted(set(times)), name  # each frame once, in order
+        ref = {f[0] for f in fb[name]}
+        assert ref <= set(times) and all(t <= edge for t in set(times) - ref), name
+        for t, h5, mesh in frames:  # the restart's frames on the restart's mesh
+            assert (h5 == "fields.h5") == (t <= edge) and os.path.exists(os.path.join(a, h5))
+            assert mesh == ("" if t <= edge else h5), (name, t)
+
+
 @pytest.mark.slow
 def test_the_device_smoke_scene_restarts_where_it_stopped(tmp_path):
     """The device smoke scene (k-ε, four-way, insertion, dispersion, wall contacts, a lagged
@@ -223,15 +265,14 @@ def test_the_device_smoke_scene_restarts_where_it_stopped(tmp_path):
     full = write(str(tmp_path), base.replace("@END@", "0.0075"), "full.toml")
     a, b = str(tmp_path / "a"), str(tmp_path / "b")
     assert cli.main(["run", short, "-o", a]) == 0
-    assert json.load(open(os.path.join(a, "checkpoint", "checkpoint.json")))["step"] == 25
+    man = json.load(open(os.path.join(a, "checkpoint", "checkpoint.json")))
+    assert man["step"] == 25
     before = {f: _contents(os.path.join(a, f)) for f in os.listdir(a) if f.startswith("fields.")}
     assert before
     assert cli.main(["run", full, "-o", a, "--restart", os.path.join(a, "checkpoint")]) == 0
     assert cli.main(["run", full, "-o", b]) == 0
-    for f, data in before.items():  # the frames before the restart stay; the rest go beside
-        assert _contents(os.path.join(a, f)) == data, f
+    _check_restart_fields(a, b, man["t"], before)
     sa, sb = (json.load(open(os.path.join(d, "summary.json"))) for d in (a, b))
-    assert os.path.basename(sa["fields"]).startswith("fields_restart000026.")
     assert sb["particles"] > 20
     for k in ("particles", "inserted", "impacts", "dispersion_eddies", "spinup_steps", "steps"):
         assert sa[k] == sb[k], k
@@ -388,8 +429,12 @@ def test_an_interrupted_run_keeps_its_history_and_continues_to_the_same_end(
         s = json.load(open(os.path.join(out, "summary.json")))
         assert s["status"] == "interrupted" and s["signal"] == how
         assert s["coupling_steps"] == step == _rows(hist) < 60  # (no spin-up in this scene)
+    before = {f: _contents(os.path.join(out, f)) for f in os.listdir(out)
+              if f.startswith("fields.")}
+    t_ck = json.load(open(os.path.join(ck, "checkpoint.json")))["t"]
     assert cli.main(["run", scene, "-o", out, "--restart", ck]) == 0
     assert open(hist).read() == open(os.path.join(ref, "history.csv")).read()
+    _check_restart_fields(out, ref, t_ck, before)
     a, b = (json.load(open(os.path.join(d, "summary.json"))) for d in (out, ref))
     assert a["status"] == b["status"] == "finished" and a["vz_mean"] == b["vz_mean"]
 
