@@ -610,7 +610,8 @@ class FluidSolver:
     # --- state ------------------------------------------------------------------------------------
     def state(self) -> dict:
         """This rank's part of everything that evolves (restore on the same mesh, partition and
-        rank count): the solution and its time history, time, step counters, α history, k-ε."""
+        rank count): the solution and its time history, time, step counters, α history, k-ε,
+        the no-penetration penalty and a kept (lagged) Jacobian with its age."""
         d = {"w": self.w.x.array.copy(), "w_n": self.w_n.x.array.copy(),
              "w_nm1": self.w_nm1.x.array.copy(),
              "scalars": np.array([self.t, self._dt_prev or 0.0, self._steps]),
