@@ -91,9 +91,12 @@ class XdmfIndex:
     change), not the index's."""
 
     def __init__(self, path: str, until: float):
-        ET.register_namespace("xi", XINCLUDE)
         self.path = path
         self.tree = ET.parse(path)
+        # DOLFINx 0.9 names XInclude's namespace with https: keep what the file has
+        self.xi = next((e.tag[1:].split("}")[0] for e in self.tree.iter()
+                        if isinstance(e.tag, str) and e.tag.endswith("}include")), XINCLUDE)
+        ET.register_namespace("xi", self.xi)
         for coll in self._series(self.tree.getroot()).values():
             for frame in list(coll):
                 if frame.tag == "Grid" and self._time(frame) > until + 1e-9 * abs(until):
@@ -119,7 +122,7 @@ class XdmfIndex:
         for name, coll in self._series(theirs).items():
             coll = copy.deepcopy(coll)
             for frame in coll.iter("Grid"):  # its own mesh, not the index's first grid
-                for inc in frame.findall(f"{{{XINCLUDE}}}include"):
+                for inc in frame.findall(f"{{{self.xi}}}include"):
                     at = list(frame).index(inc)
                     frame.remove(inc)
                     for k, item in enumerate((mesh.find("Topology"), mesh.find("Geometry"))):
