@@ -350,6 +350,9 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
                 for ins in inserters:  # split over ranks: each inserts the same, keeps its own
                     near = cm.particles_near(*ins.reach(dt_f)) if comm.size > 1 else None
                     ins.insert(dem.particles, dt_f, existing=near)
+                if inserters:  # the ones that reach the mesh during the step
+                    cm.entering(*(np.concatenate(a) for a in zip(*(i.last_added
+                                                                     for i in inserters))))
                 try:
                     its = cm.step(dt_f)
                 except BaseException:

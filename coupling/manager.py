@@ -326,6 +326,8 @@ class CouplingManager:
         self.outside = 0  # particle-steps with the centre outside the mesh
         self._gid_stepped = 0  # gids from here on were inserted since the last step: a stream
         # enters during its first step from upstream of its inlet (not counted outside then)
+        self._entering = (np.zeros(0, dtype=np.int64), np.zeros(0))  # see entering()
+        self._entry_by_gid = np.zeros(0)  # this step's crossing delay of one outside, else -1
         self.last_force_sum = np.zeros(3)
         # the fluid's whole force on the particles over the last step (drag at their mean
         # velocity plus every held force, the pressure gradient's too): against their weight
@@ -370,6 +372,8 @@ class CouplingManager:
             out += self.walk.tables(n)
         if self.basset is not None:
             out += self.basset.tables(n)
+        self._entry_by_gid = grown(self._entry_by_gid, n, -1.0)
+        out.append(self._entry_by_gid)
         return out
 
     def _rows(self):
@@ -535,6 +539,15 @@ class CouplingManager:
         self.fields.update()
         u, gp, cu, accel, eps, inside, ke, um = self._sample(cells)
         n = ps.n
+        entering = len(self._entering[0]) > 0 and not self.config.frozen_particles
+        if entering:  # this rank's new ones still outside: they enter during the step
+            g, delay = self._entering
+            lut = np.full(ps.next_gid, -1.0)
+            lut[g] = delay
+            gid = ps.gid[:n]
+            new_out = gid[~inside & (lut[gid] >= 0)]
+            self._entry_by_gid = grown(self._entry_by_gid, ps.next_gid, -1.0)
+            self._entry_by_gid[new_out] = lut[new_out]
         prepaid = self._prepaid(um, n) if self.implicit else None
         if self.kernel is not None:  # the drag's own voidage, and the flux over it as velocity
             eps_cell = eps
@@ -674,6 +687,14 @@ class CouplingManager:
             t5 = time.perf_counter()
             T.void_fraction += t5 - t4
             rest, c, last = payload[:, :3], payload[:, 3], payload[:, 4].astype(np.int64)
+            if entering:  # their kick's reaction, in the cells they reached
+                rows, f_src, f_all = self._entry_kick(cells, dt_f)
+                rest[rows] += f_src
+                d_src = self._allsum(f_src.sum(axis=0))
+                self.last_force_sum = self.last_force_sum + d_src
+                self.last_fluid_force = self.last_fluid_force + self._allsum(f_all.sum(axis=0))
+                if self.implicit:
+                    rest_sum = rest_sum + d_src
             # a particle now wholly outside the mesh gives the drag of its step to the cell it
             # left (on the rank that still holds it: no other rank found it)
             away = (cells < 0) & ~self.vf.points_in_mesh(m)
@@ -693,6 +714,11 @@ class CouplingManager:
                 self.last_source_integral = self.vf.source_integral()
                 self._check_relaxation(c, dt_f)
             T.source += time.perf_counter() - t5
+        elif entering:
+            self._entry_kick(cells, dt_f)
+        if entering:
+            self._entering = (np.zeros(0, dtype=np.int64), np.zeros(0))
+            self._entry_by_gid.fill(-1.0)
         t6 = time.perf_counter()
         its = 0 if self.fluid.params.steady else self.fluid.step(dt_f)
         T.fluid += time.perf_counter() - t6
@@ -704,6 +730,60 @@ class CouplingManager:
         self.steps += 1
         self._gid_stepped = ps.next_gid
         return its
+
+    def entering(self, gids, delays) -> None:
+        """The particles inserted for the coming step (every rank passes them all: insertions
+        are alike on every rank) and, for each, the time after the step's start at which it
+        crosses its inlet (:attr:`dem.insertion.Inserter.last_added`)."""
+        self._entering = (np.asarray(gids, dtype=np.int64), np.asarray(delays, dtype=float))
+
+    def _entry_kick(self, cells, dt_f):
+        """Kick the particles that started the step outside the mesh, upstream of their inlet,
+        and are in it now by the fluid's force over the time since they crossed: its forces
+        were sampled at the step's start, where there was no fluid for them.  The force is
+        that of the fields at the cell reached, held over that time, its drag integrated
+        exactly (v relaxes to u over m/β, so any step is stable), and the particle is moved
+        on by what that motion adds to the DEM's drift at its old velocity.  Returns (rows,
+        the mean force over the step that the fluid gave each and takes back in its source,
+        the whole mean force)."""
+        ps = self.dem.particles
+        m = ps.n
+        gid = ps.gid[:m]
+        self._entry_by_gid = grown(self._entry_by_gid, ps.next_gid, -1.0)
+        delay = self._entry_by_gid[gid]
+        rows = np.flatnonzero((delay >= 0) & (delay < dt_f) & (cells[:m] >= 0) & ps.alive[:m])
+        k = len(rows)
+        if k == 0:
+            return rows, np.zeros((0, 3)), np.zeros((0, 3))
+        tau = dt_f - delay[rows]  # the time inside
+        x, cl = ps.x[rows], cells[rows]
+        lam = self.loc.barycentric(x, cl)
+        u, gp, cu = self.fields.at(x, cl, velocity=True, lam=lam)
+        if not self.two_way:
+            eps = np.ones(k)
+        elif self.config.void_fraction == "smoothed":
+            eps = self.vf.p1_at(self.vf.alpha, lam, cl)
+        else:
+            eps = self.vf.alpha.x.array[self.vf._dof[cl]]
+        beta, added = np.zeros(k), np.zeros(k)
+        Fh, Th, to_fluid = np.zeros((k, 3)), np.zeros((k, 3)), np.zeros((k, 3))
+        evaluate(self.flags, k, ps.radius[rows], self.config.coarse_graining, ps.v[rows],
+                 ps.omega[rows], u, gp, cu, np.zeros((k, 3)), eps, self.rho, self.mu,
+                 self.gravity, beta, Fh, Th, to_fluid, added)
+        mass = ps.mass[rows] + added
+        v0 = ps.v[rows]
+        a = beta * tau / mass
+        dv_drag = (u - v0) * -np.expm1(-a)[:, None]
+        acc = Fh / mass[:, None]
+        ps.v[rows] = v0 + dv_drag + acc * tau[:, None]
+        # and where that motion had taken it (the DEM moved it at v0): ∫(v - v0) over tau
+        with np.errstate(invalid="ignore", divide="ignore"):
+            lag = np.where(a > 1e-8, tau - (-np.expm1(-a)) * mass / beta, 0.5 * a * tau)
+        ps.x[rows] += (u - v0) * lag[:, None] + 0.5 * acc * (tau**2)[:, None]
+        ps.omega[rows] += Th * (tau / ps.inertia[rows])[:, None]
+        drag = mass[:, None] * dv_drag / dt_f
+        w = (tau / dt_f)[:, None]
+        return rows, drag + to_fluid * w, drag + Fh * w
 
     def _basset(self, u, inside, dt_f):
         """(the held history force (n, 3), 2 β_B (n,)) of this step; records the slip at its

@@ -104,6 +104,9 @@ class Inserter:
         self.attempts = int(attempts)
         self.rng = np.random.default_rng(seed)
         self.owed = 0.0  # particles due but not yet placed
+        # (global ids, the time after the interval's start at which each crosses the disk;
+        # 0 in a box) of the last insert()
+        self.last_added = (np.zeros(0, dtype=np.int64), np.zeros(0))
         self.inserted = 0
         self.missed = 0
         if isinstance(region, Disk):
@@ -152,6 +155,7 @@ class Inserter:
         region, in the same order everywhere, so that every rank inserts the same ones)."""
         self.owed += self.rate * dt
         k = int(self.owed)
+        self.last_added = (np.zeros(0, dtype=np.int64), np.zeros(0))
         if k == 0:
             return 0
         d = self.size.sample(self.rng, k)
@@ -189,8 +193,16 @@ class Inserter:
         self.missed += k - m
         if m:
             v = self.velocity + (self.rng.normal(0, self.spread, (m, 3)) if self.spread else 0.0)
-            particles.add(np.array(placed_x), np.array(placed_r), self.density,
-                          material=self.material, v=v)
+            x = np.array(placed_x)
+            gids = particles.add(x, np.array(placed_r), self.density, material=self.material,
+                                 v=v)
+            delay = np.zeros(m)
+            if isinstance(self.region, Disk):  # (a particle that does not move in: never)
+                vn = np.broadcast_to(v, (m, 3)) @ self._n
+                with np.errstate(divide="ignore"):
+                    delay = np.where(vn > 0, ((np.asarray(self.region.centre) - x) @ self._n)
+                                     / vn, np.inf)
+            self.last_added = (np.asarray(gids, dtype=np.int64), delay)
         self.inserted += m
         return m
 

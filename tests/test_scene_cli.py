@@ -590,6 +590,96 @@ forces = ["drag:schiller-naumann", "pressure-gradient"]
     assert s["vz_mean"] == pytest.approx(0.2, rel=0.01)  # neutrally buoyant: with the liquid
 
 
+def _read_vtk(path: str) -> tuple:
+    """(ids, positions, velocities) of a particles VTK file, by id."""
+    lines = open(path).read().split("\n")
+    n = int(lines[4].split()[1])
+
+    def block(name):
+        i = next(k for k, line in enumerate(lines) if line.split()[:2] in (
+            ["SCALARS", name], ["VECTORS", name]))
+        i += 2 if lines[i].startswith("SCALARS") else 1
+        return np.loadtxt(lines[i:i + n], ndmin=2)
+
+    ids = block("id")[:, 0].astype(int)
+    order = np.argsort(ids)
+    x = np.loadtxt(lines[5:5 + n], ndmin=2)
+    return ids[order], x[order], block("velocity")[order]
+
+
+def test_a_particle_entering_through_the_inlet_feels_the_fluid_from_the_moment_it_does(tmp_path):
+    """Particles born upstream of an inlet at 0.05 m/s cross it at random moments of a 10 ms
+    fluid step into a 0.2 m/s plug flow; their relaxation time (Stokes, 6e-6 s) is far below
+    the step.  The forces of a step are sampled at its start, when they were outside the mesh:
+    the ones born in the last step had kept 0.05 m/s and had drifted at it (at most 0.5 mm in),
+    until the entry kick (coupling.manager.CouplingManager._entry_kick) gave them the drag of
+    their time inside, integrated exactly (an explicit kick of β dt/m = 1800 would explode),
+    and the way it takes them: now every particle moves with the liquid, and the last ones
+    reach up to U dt = 2 mm.  Drag alone, one-way, no gravity."""
+    text = """
+[scene]
+name = "entry"
+end_time = 0.07
+output_interval = 0.07
+[mesh]
+generator = "closed-box"
+[mesh.params]
+lx = 0.01
+ly = 0.01
+lz = 0.02
+[fluid]
+density = 1000.0
+viscosity = 1.0
+dt = 0.01
+scheme = "bdf1"
+[fluid.boundaries]
+zmin = { type = "velocity-inlet", velocity = 0.2 }
+zmax = { type = "outlet" }
+xmin = { type = "slip" }
+xmax = { type = "slip" }
+ymin = { type = "slip" }
+ymax = { type = "slip" }
+[particles]
+gravity = [0.0, 0.0, 0.0]
+outlets = ["zmax"]
+[particles.materials.bead]
+density = 2500.0
+poisson = 0.25
+youngs = 1.0e5
+[[particles.interactions]]
+pair = ["bead", "bead"]
+restitution = 0.5
+[[particles.insert]]
+centre = [0.005, 0.005, 0.0]
+normal = [0.0, 0.0, 1.0]
+radius = 0.004
+velocity = [0.0, 0.0, 0.05]
+rate = 5000.0
+size = { kind = "constant", d = 2.0e-4 }
+seed = 5
+[coupling]
+mode = "one-way"
+forces = ["drag:schiller-naumann"]
+spinup_time = 0.02
+"""
+    out = str(tmp_path / "entry")
+    assert cli.main(["run", write(str(tmp_path), text, "entry.toml"), "-o", out]) == 0
+    s = json.load(open(os.path.join(out, "summary.json")))
+    assert s["inserted"] == 250 and s["particles"] == 250  # 50 a step, none out yet
+    frames = sorted(f for f in os.listdir(os.path.join(out, "particles")) if f.endswith(".vtk"))
+    ids, x, v = _read_vtk(os.path.join(out, "particles", frames[-1]))
+    assert len(ids) == 250
+    U, dt = 0.2, 0.01
+    assert np.allclose(v[:, 2], U, rtol=1e-6) and np.abs(v[:, :2]).max() < 1e-9
+    last = ids >= 200  # born in the last step: all of their time in the mesh was in it
+    z = x[last, 2]
+    assert z.min() > 0 and z.max() <= U * dt * (1 + 1e-6) and z.max() > 0.8 * U * dt
+    # and those of the steps before: one step's distance further each
+    for k in range(4):
+        zk = x[(ids >= 50 * k) & (ids < 50 * (k + 1)), 2]
+        assert zk.min() > U * dt * (4 - k) * (1 - 1e-6), k
+
+
 def test_sweep_jobs_run_cases_side_by_side_and_name_the_one_that_failed(tmp_path):
     """``vansdem sweep --jobs 2``' runner: two short settling runs as separate processes, each
     with its summary and log; a case whose scene is wrong fails with its name and the log's end,
