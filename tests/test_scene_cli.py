@@ -436,11 +436,11 @@ def test_an_interrupted_run_keeps_its_history_and_continues_to_the_same_end(
     assert open(hist).read() == open(os.path.join(ref, "history.csv")).read()
     _check_restart_fields(out, ref, t_ck, before)
     # the particle frames: those of the run never stopped, in order, and for a signal the frame
-    # of the step it ended at (not an output step) in its place
+    # of the step it ended at in its place (unless that was an output step: every second one)
     frames = [[open(os.path.join(d, "particles", f)).read()
                for f in sorted(os.listdir(os.path.join(d, "particles")))] for d in (out, ref)]
     extra = [f for f in frames[0] if f not in frames[1]]
-    assert len(extra) == (0 if how == "SIGKILL" else 1), how
+    assert len(extra) == (0 if how == "SIGKILL" or step % 2 == 0 else 1), (how, step)
     assert [f for f in frames[0] if f not in extra] == frames[1]
     a, b = (json.load(open(os.path.join(d, "summary.json"))) for d in (out, ref))
     assert a["status"] == b["status"] == "finished" and a["vz_mean"] == b["vz_mean"]
