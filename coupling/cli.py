@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 import traceback
 
 
@@ -27,6 +28,9 @@ def _fail(comm, code: int, message: str) -> int:
     else:
         print(f"vansdem: [rank {comm.rank}] {message}", file=sys.stderr, flush=True)
     if comm.size > 1:
+        # the launcher forwards a rank's output on its own time; an abort at once can lose the
+        # line (MPICH's launcher did, on a loaded machine)
+        time.sleep(0.5)
         comm.Abort(code)
     return code
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import glob
 import math
 import os
 import sys
@@ -277,6 +278,8 @@ def run_coupled(sc: Scene, tm, out: str, comm, say, recorder, summary: dict, wal
     pdir = os.path.join(out, "particles")
     if comm.rank == 0:
         os.makedirs(pdir, exist_ok=True)
+        for f in glob.glob(os.path.join(pdir, ".tmp-*")):  # a killed writer's (none writes now)
+            os.unlink(f)
     t_start = cfg.spinup_time  # the particles start after the fluid's spin-up
     if not sc.scene.end_time > t_start:
         raise SceneError(f"scene.end_time = {sc.scene.end_time}: must exceed "

@@ -437,8 +437,10 @@ def test_an_interrupted_run_keeps_its_history_and_continues_to_the_same_end(
     _check_restart_fields(out, ref, t_ck, before)
     # the particle frames: those of the run never stopped, in order, and for a signal the frame
     # of the step it ended at in its place (unless that was an output step: every second one)
-    frames = [[open(os.path.join(d, "particles", f)).read()
-               for f in sorted(os.listdir(os.path.join(d, "particles")))] for d in (out, ref)]
+    names = [sorted(os.listdir(os.path.join(d, "particles"))) for d in (out, ref)]
+    assert all(f.startswith("particles_") for f in names[0]), names[0]  # no killed writer's
+    frames = [[open(os.path.join(d, "particles", f)).read() for f in fs]
+              for d, fs in zip((out, ref), names)]
     extra = [f for f in frames[0] if f not in frames[1]]
     assert len(extra) == (0 if how == "SIGKILL" or step % 2 == 0 else 1), (how, step)
     assert [f for f in frames[0] if f not in extra] == frames[1]
