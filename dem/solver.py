@@ -37,6 +37,7 @@ from .walls import (
 )
 
 REBUILD, GROW_RECORDS, DONE, EXCHANGE = 1, 2, 0, 3
+WALL_CHUNKS_PER_THREAD = 4  # dem.walls.wall_forces: the parallel items per thread
 
 
 @dataclass
@@ -128,7 +129,8 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
         if near.shape[0] > 0:
             n_end, over = wall_forces(x, v, omega, radius, mass, inertia, material, gid, near,
                                       geom, tstart, tlist, pairs, rolling, dt, t, wfeat, whist,
-                                      winfo, ended, F, T, liquid, wtab, wfilm)
+                                      winfo, ended, F, T, liquid, wtab, wfilm,
+                                      WALL_CHUNKS_PER_THREAD * (len(bounds) - 1))
             n_over += over
             if n_end > 0:
                 n_rec = collect_records(ended, near, records, n_rec)
@@ -504,7 +506,8 @@ class DEMSolver:
             wall_forces(ps.x, ps.v, ps.omega, ps.radius, ps.mass, ps.inertia, ps.material, ps.gid,
                         self.near, self.geom, self.tstart, self.tlist, self.materials.pairs,
                         self.rolling, 0.0, self.t, self.wfeat, self.whist, self.winfo, self.ended,
-                        self.F, self.T, self._liquid, self._wtab, self.wfilm)
+                        self.F, self.T, self._liquid, self._wtab, self.wfilm,
+                        WALL_CHUNKS_PER_THREAD * self.threads)
             self.n_records = collect_records(self.ended, self.near, self.records,
                                              self.n_records)
         if self._liquid[0] == MODELS["film"]:

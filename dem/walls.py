@@ -328,7 +328,8 @@ def _wall_contact(i, f, tag, mat_w, nx, ny, nz, delta, x, v, omega, radius, mass
 
 @njit(cache=True, parallel=True)
 def wall_forces(x, v, omega, radius, mass, inertia, material, gid, near, geom, tstart, tlist,
-                pairs, rolling, dt, t, wfeat, whist, winfo, ended, F, T, liquid, wtab, wfilm):
+                pairs, rolling, dt, t, wfeat, whist, winfo, ended, F, T, liquid, wtab, wfilm,
+                nchunk):
     """Add wall contact forces to F, T of the particles ``near`` walls; closes ended contacts
     into ``ended`` (gid column >= 0).  ``geom`` is :meth:`Walls.arrays`; ``tstart``/``tlist``
     the candidate triangles per particle; ``liquid``, ``wtab``, ``wfilm``: the immersed-
@@ -338,8 +339,10 @@ def wall_forces(x, v, omega, radius, mass, inertia, material, gid, near, geom, t
     Returns (number of contacts ended, number of contacts without a free slot)."""
     # Chunks, not particles, are the parallel items: a call per particle costs more than its
     # work (argument increfs), and numba 0.68 parfors fail on the body inlined under prange.
+    # A chunk's call costs about as much as a few contacts (its two dozen array arguments), so
+    # ``nchunk`` is a few per thread: enough to even out their loads, few enough to cost nothing.
     nq = near.shape[0]
-    nc = min(nq, 64)
+    nc = max(1, min(nq, nchunk))
     n_end = 0
     n_over = 0
     for c in prange(nc):
