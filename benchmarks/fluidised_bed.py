@@ -278,7 +278,7 @@ def measure(sc, run_dir: str, window: float = 1.0) -> dict:
     carry (floor and walls do), over the buoyant weight, from the fluid's whole force on the
     particles (``Fp_z``).  The P1 pressure overshoots at the bed's ends (α_f jumps), by a few
     per cent of the weight with a short τ_M: the probes read it, the inlet's reaction does
-    not (README, the fluidised bed)."""
+    not (docs/coupling.md, the fluidised bed)."""
     t_end, dt_out = sc.scene.end_time, sc.scene.output_interval
     frames = sorted(glob.glob(os.path.join(run_dir, "particles", "particles_*.vtk")))
     late = [read_particles_vtk(f) for k, f in enumerate(frames)

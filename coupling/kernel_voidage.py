@@ -2,7 +2,7 @@
 
 A cell-wise α_f jumps where a particle crosses a cell face, and so does its drag: a face where
 the drag below carries a particle and the one above does not holds the top of a fluidised bed
-(README, the fluidised bed).  Here each particle's drag sees instead
+(docs/coupling.md, the fluidised bed).  Here each particle's drag sees instead
 
     ε_i = 1 - Σ_{j≠i} V_j W(|x_i - x_j|),   W(r) = 105/(32π L³) (1 - r²/L²)²  (r < L),
 

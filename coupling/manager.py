@@ -109,9 +109,9 @@ class CouplingConfig:
     ``cell-mean`` (the velocity the implicit drag acts on: the mean over the cells its volume is
     in; with ``smoothed`` the velocity smoothed like α_f, at the centre for the ``linear``
     deposit, its centre cell's mean for ``cell``; a dense bed on cells of a few particle
-    diameters needs it, see README).  ``smoothing_deposit`` (``smoothed`` only): how a particle
-    loads the smoothing, ``linear`` (by its centre's barycentric coordinates: α_f continuous in
-    time) or ``cell`` (its whole volume in its cell, as before 2026-12-18), see
+    diameters needs it, see docs/coupling.md).  ``smoothing_deposit`` (``smoothed`` only): how a
+    particle loads the smoothing, ``linear`` (by its centre's barycentric coordinates: α_f
+    continuous in time) or ``cell`` (its whole volume in its cell, as before 2026-12-18), see
     :mod:`coupling.voidfraction`.  ``spinup_time``: the fluid alone is
     advanced that long (steps of ``spinup_dt``, default the fluid's dt) before the particles
     move, so that they enter a developed flow (the clock then starts the particles at that
@@ -120,7 +120,7 @@ class CouplingConfig:
     step (fluid.dt) instead of ``spinup_dt``, so that the flow has adjusted to the step before
     the particles enter (with ``fluid.stabilisation.time_scale = "step"`` the stabilisation
     changes with the step, and the device flow then takes more than 20 ms to settle; with
-    ``"none"`` or a fixed time scale it does not move at the change, see README).
+    ``"none"`` or a fixed time scale it does not move at the change, see docs/coupling.md).
     ``dispersion``: ``none`` or ``random-walk`` (the particles feel eddy fluctuations drawn from
     the k-ε model's k and ε, :mod:`coupling.dispersion`), seeded by ``dispersion_seed``.
     ``exchange`` (two- and four-way): what the particles see over a fluid step: ``held``, the
