@@ -30,8 +30,12 @@ from .walls import (
     N_RECORD,
     RECORD_COLUMNS,
     Walls,
+    bin_base,
+    bin_size,
     collect_records,
     near_walls,
+    permute_contacts,
+    triangle_bins,
     triangle_candidates,
     wall_forces,
 )
@@ -215,6 +219,8 @@ class DEMSolver:
                 self.outlets[k, 0], self.outlets[k, 7] = 1.0, o[2]
         self.geom = self.walls.arrays()
         self.P, self.Pi, self.C, self.Ci = self.geom[:4]
+        self._bin_base = bin_base(self.geom[4], self.geom[5])
+        self._tri_bins = None  # (edge, triangle_bins(...)) of the last rebuild
         self.tstart = np.zeros(1, dtype=np.int64)
         self.tlist = np.zeros(0, dtype=np.int64)
         self.near = np.zeros(0, dtype=np.int64)
@@ -363,10 +369,10 @@ class DEMSolver:
         ps.permute(order)
         m = ps.n
         films = self._liquid[0] == MODELS["film"]
-        for a in (self.wfeat, self.whist, self.winfo, self.F, self.T) + (
-                (self.wfilm, self.wdamp) if films else ()):  # dry: the film rows stay zero
-            a[:m] = a[order]
-            a[m:] = -1 if a is self.wfeat else 0.0  # rows a later insertion takes start clean
+        permute_contacts(order, m, self.wfeat, self.whist, self.winfo)
+        for a in (self.F, self.T) + ((self.wfilm, self.wdamp) if films else ()):
+            a[:m] = a[order]  # dry: the film rows stay zero
+            a[m:] = 0.0  # rows a later insertion takes start clean
         if halo is not None:  # ghost rows [m, m + g): a grid over them and the owned ones
             g = halo.build(ps, m, rmax + pair_reach)  # also for the sample-point void fraction
             self._fit_capacity()
@@ -385,9 +391,13 @@ class DEMSolver:
             self.start, self.nbr = np.zeros(m + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
         self.hist = np.zeros((len(self.nbr), self._hist_width))
         grid.restore_history(self.start, self.nbr, ps.gid, m, keys, flip, vals, self.hist)
-        if len(self.geom[5]):
-            self.tstart, self.tlist = triangle_candidates(ps.x, ps.radius, m, self.geom[4],
-                                                          self.geom[5], reach)
+        if len(self.geom[5]):  # the walls do not move: their bins are rebuilt with h only
+            V, Tv = self.geom[4], self.geom[5]
+            h = bin_size(self._bin_base, rmax, reach)
+            if self._tri_bins is None or self._tri_bins[0] != h:
+                self._tri_bins = (h, triangle_bins(V, Tv, h))
+            self.tstart, self.tlist = triangle_candidates(ps.x, ps.radius, m, V, Tv, reach,
+                                                          self._tri_bins)
         self.near = near_walls(ps.x, ps.radius, m, self.geom, self.tstart, reach)
         if films:  # no wall film reaches a particle far from every wall
             far = np.ones(m, dtype=bool)

@@ -450,6 +450,37 @@ def near_walls(x, radius, n, geom, tstart, reach):
 
 
 @njit(cache=True)
+def permute_contacts(order, m, wfeat, whist, winfo):
+    """The wall-contact slots in a rebuild's order (new row k: old row order[k]; rows from m on
+    get none).  Only the rows with an open contact carry their history and info: a slot's are
+    reset when a contact opens in it, so the other rows' are never read (and most particles
+    touch no wall: this is most of a rebuild's copying saved)."""
+    ns = wfeat.shape[1]
+    feat = np.empty((m, ns), dtype=np.int64)
+    rows = np.empty(m, dtype=np.int64)
+    na = 0
+    for k in range(m):
+        o = order[k]
+        active = False
+        for s in range(ns):
+            feat[k, s] = wfeat[o, s]
+            active |= wfeat[o, s] >= 0
+        if active:
+            rows[na] = k
+            na += 1
+    hist = np.empty((na, whist.shape[1], whist.shape[2]))
+    info = np.empty((na, winfo.shape[1], winfo.shape[2]))
+    for a in range(na):
+        hist[a] = whist[order[rows[a]]]
+        info[a] = winfo[order[rows[a]]]
+    wfeat[:m] = feat
+    wfeat[m:] = -1
+    for a in range(na):
+        whist[rows[a]] = hist[a]
+        winfo[rows[a]] = info[a]
+
+
+@njit(cache=True)
 def _close(i, s, t, gid, v, wfeat, whist, winfo, ended):
     e = ended[i, s]
     e[0] = winfo[i, s, I_T0]
@@ -627,12 +658,27 @@ def _vertex_is_minimum(px, py, pz, vtx, V, Tv, Vs, Vl):
     return True
 
 
-@njit(cache=True, parallel=True)
-def triangle_candidates(x, radius, n, V, Tv, reach):
-    """Per particle, the triangles closer than R + reach (CSR: start, list); called at
-    neighbour-list rebuilds.  The triangles are binned by bounding box into a uniform grid of
-    cells no smaller than 2 (R_max + reach) and at most 64 per direction; a particle looks only
-    at the bins its reach overlaps, and takes a triangle from the first such bin only."""
+def bin_base(V, Tv) -> float:
+    """1/64 of the triangles' extent: the smallest edge of :func:`bin_size`."""
+    if not len(Tv):
+        return 1.0
+    P = V[np.unique(Tv)]
+    return float((P.max(axis=0) - P.min(axis=0)).max()) / 64.0 or 1.0
+
+
+def bin_size(base: float, rmax: float, reach: float) -> float:
+    """Edge of the triangle bins: ``base`` (:func:`bin_base`: at most 64 bins a direction), or
+    the power-of-two multiple of it that covers 2 (R_max + reach).  Any size gives the same
+    candidates (a particle looks at every bin its reach overlaps); rounding it lets the rebuilds
+    of a changing skin reuse the bins (:class:`dem.DEMSolver` keeps them)."""
+    need = 2.0 * (rmax + reach)
+    return base if need <= base else base * 2.0 ** math.ceil(math.log2(need / base))
+
+
+@njit(cache=True)
+def triangle_bins(V, Tv, h):
+    """The triangles binned by bounding box into a uniform grid of cells of edge h: (their boxes
+    lo, hi, their cell ranges, the grid's origin, its dims, CSR start and list of the bins)."""
     nT = Tv.shape[0]
     lo = np.empty((nT, 3))
     hi = np.empty((nT, 3))
@@ -641,17 +687,10 @@ def triangle_candidates(x, radius, n, V, Tv, reach):
             a, b, c = V[Tv[t, 0], d], V[Tv[t, 1], d], V[Tv[t, 2], d]
             lo[t, d] = min(a, min(b, c))
             hi[t, d] = max(a, max(b, c))
-    rmax = 0.0
-    for i in range(n):
-        rmax = max(rmax, radius[i])
     glo = np.empty(3)
-    ext = 0.0
-    for d in range(3):
-        glo[d] = lo[:, d].min()
-        ext = max(ext, hi[:, d].max() - glo[d])
-    h = max(2.0 * (rmax + reach), ext / 64.0)
     dims = np.empty(3, dtype=np.int64)
     for d in range(3):
+        glo[d] = lo[:, d].min()
         dims[d] = int((hi[:, d].max() - glo[d]) / h) + 1
     tc = np.empty((nT, 6), dtype=np.int64)  # cell range of each triangle's box
     for t in range(nT):
@@ -675,6 +714,23 @@ def triangle_candidates(x, radius, n, V, Tv, reach):
                     k = (a * dims[1] + b) * dims[2] + c
                     bins[fill[k]] = t
                     fill[k] += 1
+    return lo, hi, tc, glo, dims, bstart, bins
+
+
+def triangle_candidates(x, radius, n, V, Tv, reach, bins=None):
+    """Per particle, the triangles closer than R + reach (CSR: start, list); called at
+    neighbour-list rebuilds, with the :func:`triangle_bins` of edge h (made here when not
+    given: ``bins = (h, triangle_bins(V, Tv, h))``).  A particle looks only at the bins its
+    reach overlaps, and takes a triangle from the first such bin only."""
+    if bins is None:
+        rmax = float(radius[:n].max()) if n else 0.0
+        h = bin_size(bin_base(V, Tv), rmax, reach)
+        bins = (h, triangle_bins(V, Tv, h))
+    return _triangle_query(x, radius, n, V, Tv, reach, bins[0], *bins[1])
+
+
+@njit(cache=True, parallel=True)
+def _triangle_query(x, radius, n, V, Tv, reach, h, lo, hi, tc, glo, dims, bstart, bins):
     count = np.zeros(n + 1, dtype=np.int64)
     for i in prange(n):
         count[i + 1] = _candidates(x, radius[i] + reach, i, lo, hi, tc, glo, h, dims, bstart,
