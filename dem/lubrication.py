@@ -53,11 +53,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .errors import require
 from .restitution import L_H_IN, L_MU, L_OUTER  # Liquid.params()'s columns
-from .walls import closest_on_triangle, cylinder_gap
 
 MODELS = {"film": 1, "wet-restitution": 2}
 
@@ -213,7 +212,7 @@ def film_force(h1, vn, dt, R_eff, m_eff, liquid):
 
 
 @njit(cache=True)
-def _wall_film(i, nx, ny, nz, h, v, radius, dt, liquid, g, D):
+def wall_film(i, nx, ny, nz, h, v, radius, dt, liquid, g, D):
     """One wall film on particle i (unit normal n towards the particle, gap h): c n nᵀ added to
     its damping tensor D[i] (xx, xy, xz, yy, yz, zz), which the kicks take implicitly; returns
     the gap and the approach speed while the particle is within the film's reach (in contact
@@ -229,74 +228,3 @@ def _wall_film(i, nx, ny, nz, h, v, radius, dt, liquid, g, D):
     D[i, 4] += c * ny * nz
     D[i, 5] += c * nz * nz
     return h, -vn
-
-
-@njit(cache=True, parallel=True)
-def _wall_films(x, v, radius, near, geom, tstart, tlist, ntag, dt, liquid, g, D, wfilm, scratch):
-    """Film damping of the walls on the particles ``near`` them: every plane and cylinder, and
-    the nearest point of each tagged triangle surface (one film per surface: the neighbouring
-    triangles of a flat mesh are no films of their own).  wfilm[i] = (normal speed on entering
-    the nearest wall's film, 1 while within a wall film's reach or touching the wall)."""
-    P, C, Ci, V, Tv, Ti = geom[0], geom[2], geom[3], geom[4], geom[5], geom[7]
-    for q in prange(near.shape[0]):
-        i = near[q]
-        R = radius[i]
-        reach = 2.0 * liquid[L_OUTER] * R  # a step moves a sphere by far less than R
-        hb, vb = np.inf, 0.0
-        for c in range(6):
-            D[i, c] = 0.0
-        for k in range(P.shape[0]):
-            h = ((x[i, 0] - P[k, 0]) * P[k, 3] + (x[i, 1] - P[k, 1]) * P[k, 4]
-                 + (x[i, 2] - P[k, 2]) * P[k, 5]) - R
-            if h < reach:
-                hk, vk = _wall_film(i, P[k, 3], P[k, 4], P[k, 5], h, v, radius, dt, liquid,
-                                    g, D)
-                if hk < hb:
-                    hb, vb = hk, vk
-        for k in range(C.shape[0]):
-            on, h, nx, ny, nz = cylinder_gap(x[i, 0] - C[k, 0], x[i, 1] - C[k, 1],
-                                             x[i, 2] - C[k, 2], C[k, 3], C[k, 4], C[k, 5],
-                                             C[k, 6], C[k, 7], Ci[k, 0] == 1, R)
-            if on and h < reach:
-                hk, vk = _wall_film(i, nx, ny, nz, h, v, radius, dt, liquid, g, D)
-                if hk < hb:
-                    hb, vb = hk, vk
-        if Tv.shape[0] > 0 and tstart[i + 1] > tstart[i]:
-            near_pt = scratch[q]  # per tag: squared distance and the nearest point
-            for tg in range(ntag):
-                near_pt[tg, 0] = np.inf
-            px, py, pz = x[i, 0], x[i, 1], x[i, 2]
-            for p in range(tstart[i], tstart[i + 1]):
-                tri = tlist[p]
-                cx, cy, cz, _ = closest_on_triangle(px, py, pz, tri, V, Tv)
-                d2 = (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2
-                tg = Ti[tri, 1]
-                if d2 < near_pt[tg, 0]:
-                    near_pt[tg, 0], near_pt[tg, 1], near_pt[tg, 2], near_pt[tg, 3] = d2, cx, cy, cz
-            for tg in range(ntag):
-                if near_pt[tg, 0] == np.inf or near_pt[tg, 0] == 0.0:
-                    continue
-                d = math.sqrt(near_pt[tg, 0])
-                if d - R < reach:
-                    hk, vk = _wall_film(i, (px - near_pt[tg, 1]) / d, (py - near_pt[tg, 2]) / d,
-                                        (pz - near_pt[tg, 3]) / d, d - R, v, radius, dt, liquid,
-                                        g, D)
-                    if hk < hb:
-                        hb, vb = hk, vk
-        if hb < np.inf:
-            if wfilm[i, 1] == 0.0:
-                wfilm[i, 0] = vb
-                wfilm[i, 1] = 1.0
-        else:
-            wfilm[i, 1] = 0.0
-
-
-@njit(cache=True)
-def wall_films(x, v, radius, near, geom, tstart, tlist, ntag, dt, liquid, g, D, wfilm):
-    """Model "film": the wall films' damping tensors D of the particles ``near`` walls (``g`` is
-    :func:`regular_table`, ``ntag`` the number of wall tags; the pair films are in
-    ``dem.pairs.pair_forces``)."""
-    if near.shape[0]:
-        scratch = np.empty((near.shape[0], max(ntag, 1), 4))  # nearest point per tagged mesh
-        _wall_films(x, v, radius, near, geom, tstart, tlist, ntag, dt, liquid, g, D, wfilm,
-                    scratch)

@@ -19,7 +19,7 @@ from . import grid
 from .contact import ROLLING
 from .errors import DEMDiverged, DEMError
 from .integrate import kick, kick_drift
-from .lubrication import MODELS, Liquid, none_params, regular_table, wall_films
+from .lubrication import MODELS, Liquid, none_params, regular_table
 from .materials import MaterialTable
 from .pairs import chunk_bounds, pair_forces, spill_sizes
 from .particles import ParticleSet
@@ -35,6 +35,7 @@ from .walls import (
     collect_records,
     near_walls,
     permute_contacts,
+    permute_films,
     triangle_bins,
     triangle_candidates,
     wall_forces,
@@ -130,17 +131,15 @@ def _segment(n_steps, dt, t, resume, x, v, omega, radius, mass, inertia, materia
         t += dt
         pair_forces(x, v, omega, radius, mass, inertia, material, n, start, nbr, hist, pairs,
                     rolling, dt, bounds, spill, Fs, Ts, F, T, liquid, wtab, dt)
-        if near.shape[0] > 0:
+        if near.shape[0] > 0:  # the contacts, and with the film model the wall films
             n_end, over = wall_forces(x, v, omega, radius, mass, inertia, material, gid, near,
                                       geom, tstart, tlist, pairs, rolling, dt, t, wfeat, whist,
                                       winfo, ended, F, T, liquid, wtab, wfilm,
-                                      WALL_CHUNKS_PER_THREAD * (len(bounds) - 1))
+                                      WALL_CHUNKS_PER_THREAD * (len(bounds) - 1), gtab, wdamp,
+                                      ntag, dt)
             n_over += over
             if n_end > 0:
                 n_rec = collect_records(ended, near, records, n_rec)
-        if films:  # the pair films are in pair_forces
-            wall_films(x, v, radius, near, geom, tstart, tlist, ntag, dt, liquid, gtab, wdamp,
-                       wfilm)
         kick(v, omega, F, T, mass, inertia, n, 0.5 * dt, gravity, has_ext, ext_F, ext_T, beta,
              u_fluid, added, v_sum, films, wdamp)
         steps += 1
@@ -370,8 +369,8 @@ class DEMSolver:
         m = ps.n
         films = self._liquid[0] == MODELS["film"]
         permute_contacts(order, m, self.wfeat, self.whist, self.winfo)
-        for a in (self.F, self.T) + ((self.wfilm, self.wdamp) if films else ()):
-            a[:m] = a[order]  # dry: the film rows stay zero
+        for a in (self.F, self.T):
+            a[:m] = a[order]
             a[m:] = 0.0  # rows a later insertion takes start clean
         if halo is not None:  # ghost rows [m, m + g): a grid over them and the owned ones
             g = halo.build(ps, m, rmax + pair_reach)  # also for the sample-point void fraction
@@ -399,11 +398,8 @@ class DEMSolver:
             self.tstart, self.tlist = triangle_candidates(ps.x, ps.radius, m, V, Tv, reach,
                                                           self._tri_bins)
         self.near = near_walls(ps.x, ps.radius, m, self.geom, self.tstart, reach)
-        if films:  # no wall film reaches a particle far from every wall
-            far = np.ones(m, dtype=bool)
-            far[self.near] = False
-            self.wdamp[:m][far] = 0.0
-            self.wfilm[:m][far] = 0.0
+        if films:  # dry: the film rows stay zero
+            permute_films(order, self.near, self.wfilm, self.wdamp)
         self.bounds = chunk_bounds(m, self.threads)
         self.spill = spill_sizes(self.start, self.nbr, self.bounds)
         ns = max(1, int(self.spill.max()) if len(self.spill) else 1)
@@ -512,18 +508,15 @@ class DEMSolver:
                     self.start, self.nbr, self.hist, self.materials.pairs, self.rolling, 0.0,
                     self.bounds, self.spill, self.Fs, self.Ts, self.F, self.T, self._liquid,
                     self._wtab, dt)
-        if len(self.near):
+        if len(self.near):  # the contacts, and with the film model the wall films over dt
             wall_forces(ps.x, ps.v, ps.omega, ps.radius, ps.mass, ps.inertia, ps.material, ps.gid,
                         self.near, self.geom, self.tstart, self.tlist, self.materials.pairs,
                         self.rolling, 0.0, self.t, self.wfeat, self.whist, self.winfo, self.ended,
                         self.F, self.T, self._liquid, self._wtab, self.wfilm,
-                        WALL_CHUNKS_PER_THREAD * self.threads)
+                        WALL_CHUNKS_PER_THREAD * self.threads, self._gtab, self.wdamp,
+                        len(self.walls.tags), dt)
             self.n_records = collect_records(self.ended, self.near, self.records,
                                              self.n_records)
-        if self._liquid[0] == MODELS["film"]:
-            wall_films(ps.x, ps.v, ps.radius, self.near, self.geom, self.tstart, self.tlist,
-                       len(self.walls.tags), dt, self._liquid, self._gtab, self.wdamp,
-                       self.wfilm)
         self._forces_current = True
 
     def _list_gid(self) -> np.ndarray:

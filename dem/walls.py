@@ -215,7 +215,8 @@ from numba import njit, prange  # noqa: E402
 
 from .contact import hertz_mindlin, rolling_torque  # noqa: E402
 from .materials import C_N, C_T, E_REST, E_STAR, ETA_R, G_STAR, MU_R, MU_S  # noqa: E402
-from .restitution import L_MODEL, L_MU, L_RHO, stokes_number, wet_damping  # noqa: E402
+from .lubrication import wall_film  # noqa: E402
+from .restitution import L_MODEL, L_MU, L_OUTER, L_RHO, stokes_number, wet_damping  # noqa: E402
 
 
 @njit(cache=True)
@@ -329,12 +330,14 @@ def _wall_contact(i, f, tag, mat_w, nx, ny, nz, delta, x, v, omega, radius, mass
 @njit(cache=True, parallel=True)
 def wall_forces(x, v, omega, radius, mass, inertia, material, gid, near, geom, tstart, tlist,
                 pairs, rolling, dt, t, wfeat, whist, winfo, ended, F, T, liquid, wtab, wfilm,
-                nchunk):
+                nchunk, g, D, ntag, dt_film):
     """Add wall contact forces to F, T of the particles ``near`` walls; closes ended contacts
     into ``ended`` (gid column >= 0).  ``geom`` is :meth:`Walls.arrays`; ``tstart``/``tlist``
     the candidate triangles per particle; ``liquid``, ``wtab``, ``wfilm``: the immersed-
     collision parameters (:mod:`dem.lubrication`), the wet model's β table and each particle's
-    film entry speed.
+    film entry speed (and 1 while in a film).  With the film model also the wall films'
+    damping tensors D over the step ``dt_film`` (``g``: :func:`dem.lubrication.regular_table`,
+    ``ntag`` the number of wall tags: one film per tagged triangle surface).
 
     Returns (number of contacts ended, number of contacts without a free slot)."""
     # Chunks, not particles, are the parallel items: a call per particle costs more than its
@@ -343,12 +346,15 @@ def wall_forces(x, v, omega, radius, mass, inertia, material, gid, near, geom, t
     # ``nchunk`` is a few per thread: enough to even out their loads, few enough to cost nothing.
     nq = near.shape[0]
     nc = max(1, min(nq, nchunk))
+    films = liquid[L_MODEL] == 1.0
+    scratch = np.empty((nq if films else 1, max(ntag, 1), 4))  # nearest point per tagged mesh
     n_end = 0
     n_over = 0
     for c in prange(nc):
         ne, over = _walls_chunk(c * nq // nc, (c + 1) * nq // nc, near, x, v, omega, radius, mass,
                                 inertia, material, gid, geom, tstart, tlist, pairs, rolling, dt,
-                                t, wfeat, whist, winfo, ended, F, T, liquid, wtab, wfilm)
+                                t, wfeat, whist, winfo, ended, F, T, liquid, wtab, wfilm, films,
+                                dt_film, g, D, scratch)
         n_end += ne
         n_over += over
     return n_end, n_over
@@ -357,8 +363,10 @@ def wall_forces(x, v, omega, radius, mass, inertia, material, gid, near, geom, t
 @njit(cache=True)
 def _walls_chunk(lo, hi, near, x, v, omega, radius, mass, inertia, material, gid, geom, tstart,
                  tlist, pairs, rolling, dt, t, wfeat, whist, winfo, ended, F, T, liquid, wtab,
-                 wfilm):
-    """All wall contacts of the particles near[lo:hi]: (contacts ended, without a free slot)."""
+                 wfilm, films, dt_film, g, D, scratch):
+    """All wall contacts of the particles near[lo:hi]: (contacts ended, without a free slot);
+    with ``films`` also their wall films (:func:`dem.lubrication.wall_film`) over the step
+    ``dt_film``, from the same gaps and nearest points."""
     P, Pi, C, Ci, V, Tv, Te, Ti, Ev, Es, El, Vs, Vl = geom
     npl = P.shape[0]
     f0 = npl + C.shape[0]  # first face feature id
@@ -366,10 +374,17 @@ def _walls_chunk(lo, hi, near, x, v, omega, radius, mass, inertia, material, gid
     nE = Ev.shape[0]
     n_end = 0
     n_over = 0
+    ntag = scratch.shape[1]
     for q in range(lo, hi):
         i = near[q]
         R = radius[i]
         seen = np.int64(0)
+        # the film's reach: a step moves a sphere by far less than R
+        freach = 2.0 * liquid[L_OUTER] * R
+        hb, vb = np.inf, 0.0  # the nearest film's gap and entry speed
+        if films:
+            for c in range(6):
+                D[i, c] = 0.0
         for k in range(npl):
             d = ((x[i, 0] - P[k, 0]) * P[k, 3] + (x[i, 1] - P[k, 1]) * P[k, 4]
                  + (x[i, 2] - P[k, 2]) * P[k, 5])
@@ -379,12 +394,21 @@ def _walls_chunk(lo, hi, near, x, v, omega, radius, mass, inertia, material, gid
                                   wfeat, whist, winfo, F, T, liquid, wtab, wfilm)
                 seen |= b
                 n_over += b == 0
+            if films and d - R < freach:
+                hk, vk = wall_film(i, P[k, 3], P[k, 4], P[k, 5], d - R, v, radius, dt_film,
+                                   liquid, g, D)
+                if hk < hb:
+                    hb, vb = hk, vk
         for k in range(C.shape[0]):
             on, h, nx, ny, nz = cylinder_gap(x[i, 0] - C[k, 0], x[i, 1] - C[k, 1],
                                              x[i, 2] - C[k, 2], C[k, 3], C[k, 4], C[k, 5],
                                              C[k, 6], C[k, 7], Ci[k, 0] == 1, R)
             if not on:
                 continue
+            if films and h < freach:
+                hk, vk = wall_film(i, nx, ny, nz, h, v, radius, dt_film, liquid, g, D)
+                if hk < hb:
+                    hb, vb = hk, vk
             delta = -h
             if delta > 0.0:
                 b = _wall_contact(i, npl + k, Ci[k, 2], Ci[k, 1], nx, ny, nz, delta, x, v, omega,
@@ -396,10 +420,19 @@ def _walls_chunk(lo, hi, near, x, v, omega, radius, mass, inertia, material, gid
         if nT > 0:
             R2 = R * R
             px, py, pz = x[i, 0], x[i, 1], x[i, 2]
+            near_pt = scratch[q if films else 0]  # per tag: d² and the nearest point
+            if films:
+                for tg in range(ntag):
+                    near_pt[tg, 0] = np.inf
             for p in range(tstart[i], tstart[i + 1]):
                 tri = tlist[p]
                 cx, cy, cz, region = closest_on_triangle(px, py, pz, tri, V, Tv)
                 d2 = (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2
+                if films:
+                    tg = Ti[tri, 1]
+                    if d2 < near_pt[tg, 0]:
+                        near_pt[tg, 0], near_pt[tg, 1], near_pt[tg, 2], near_pt[tg, 3] = (
+                            d2, cx, cy, cz)
                 if d2 >= R2 or d2 == 0.0:
                     continue
                 f = triangle_feature(px, py, pz, R2, tri, region, V, Tv, Te, Ev, Es, El, Vs, Vl,
@@ -413,10 +446,28 @@ def _walls_chunk(lo, hi, near, x, v, omega, radius, mass, inertia, material, gid
                                   liquid, wtab, wfilm)
                 seen |= b
                 n_over += b == 0
+            if films and tstart[i + 1] > tstart[i]:  # one film per tagged surface
+                for tg in range(ntag):
+                    if near_pt[tg, 0] == np.inf or near_pt[tg, 0] == 0.0:
+                        continue
+                    d = math.sqrt(near_pt[tg, 0])
+                    if d - R < freach:
+                        hk, vk = wall_film(i, (px - near_pt[tg, 1]) / d,
+                                           (py - near_pt[tg, 2]) / d, (pz - near_pt[tg, 3]) / d,
+                                           d - R, v, radius, dt_film, liquid, g, D)
+                        if hk < hb:
+                            hb, vb = hk, vk
         for s in range(MAX_WALL_CONTACTS):
             if wfeat[i, s] >= 0 and (seen >> s) & 1 == 0:
                 _close(i, s, t, gid, v, wfeat, whist, winfo, ended)
                 n_end += 1
+        if films:  # after the contacts, which read the entry speed of the step before
+            if hb < np.inf:
+                if wfilm[i, 1] == 0.0:
+                    wfilm[i, 0] = vb
+                    wfilm[i, 1] = 1.0
+            else:
+                wfilm[i, 1] = 0.0
     return n_end, n_over
 
 
@@ -478,6 +529,23 @@ def permute_contacts(order, m, wfeat, whist, winfo):
     for a in range(na):
         whist[rows[a]] = hist[a]
         winfo[rows[a]] = info[a]
+
+
+@njit(cache=True)
+def permute_films(order, near, wfilm, wdamp):
+    """The wall-film rows in a rebuild's order (new row k: old row order[k]) for the particles
+    ``near`` walls (new rows); every other row zero, since no wall film reaches it."""
+    nn = near.shape[0]
+    f = np.empty((nn, wfilm.shape[1]))
+    d = np.empty((nn, wdamp.shape[1]))
+    for a in range(nn):
+        f[a] = wfilm[order[near[a]]]
+        d[a] = wdamp[order[near[a]]]
+    wfilm[:] = 0.0
+    wdamp[:] = 0.0
+    for a in range(nn):
+        wfilm[near[a]] = f[a]
+        wdamp[near[a]] = d[a]
 
 
 @njit(cache=True)
