@@ -5,7 +5,7 @@ The coupled runs' DEM time drifts with the machine by more than the film's share
 the DEM of a device run's particle frame (positions, velocities, radii; the scene's materials,
 walls and insertion settings, no fluid) twice, dry and with ``coupling.lubrication.model =
 "film"``, and alternates them: each pair restores both solvers to the same state and advances
-both by the same steps (at the step the scene's ``rayleigh_fraction`` gives these particles).
+both by the same steps (``--dt``, or the step the scene's ``rayleigh_fraction`` gives them).
 The ratio of each pair's times is the film's cost at equal positions; its median over the pairs
 is reported with its range.
 
@@ -52,6 +52,9 @@ def main(argv=None) -> int:
     ap.add_argument("frame", nargs="?", default=FRAME, help="a particle frame of a device run")
     ap.add_argument("--pairs", type=int, default=10)
     ap.add_argument("--steps", type=int, default=700, help="DEM steps per timed advance")
+    ap.add_argument("--dt", type=float, default=None,
+                    help="DEM step (s); default the scene's rayleigh_fraction of the particles' "
+                         "Rayleigh time (a coupled run divides its fluid step: its log gives dt_p)")
     a = ap.parse_args(argv)
     if not os.path.exists(a.frame):
         print(f"film_cost: no particle frame {a.frame!r}; run `make run` first (or name one)",
@@ -67,7 +70,7 @@ def main(argv=None) -> int:
     dry = load_scene(SCENE)
     film = dataclasses.replace(dry, coupling=dataclasses.replace(
         dry.coupling, lubrication=LubricationSpec(model="film")))
-    dt = None
+    dt = a.dt
     solvers, start = {}, {}
     for name, sc in (("dry", dry), ("film", film)):
         s = _solver(sc, frame)
