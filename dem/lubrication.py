@@ -35,9 +35,10 @@ the DEM step), so each step takes
     moved the centres by dt v, and the forces are evaluated with that v);
   * for a wall film (:func:`wall_film`, called by ``dem.walls.wall_forces`` with the gaps and
     nearest points its contact pass finds), the coefficient as a damping tensor c n nᵀ that
-    the kicks take implicitly (``dem.integrate``): the film can stop the particle within a step but never reverse it, and
-    where other forces press the particle into the film (gravity, the fluid) it moves at their
-    quasi-steady speed F/c, however small the film's relaxation time m/c against the step;
+    the kicks take implicitly (``dem.integrate``): the film can stop the particle within a
+    step but never reverse it, and where other forces press the particle into the film
+    (gravity, the fluid) it moves at their quasi-steady speed F/c, however small the film's
+    relaxation time m/c against the step;
   * for a pair film, the exact relaxation of the normal relative velocity under that c over the
     step, F = -(m*/dt) (1 - exp(-c dt/m*)) v_n, applied to both spheres (momentum is kept
     exactly); it can take out all of v_n but never reverse it.  (An implicit pair film would
