@@ -415,7 +415,8 @@ def test_sweep_errors_name_the_key(tmp_path):
         load_sweep(str(sw))
     for bad, what in (("realisations = 0", r"sweep.realisations = 0: a whole number >= 1"),
                       ("realisations = 2.5", r"sweep.realisations = 2.5"),
-                      ("realisation = 3", r"sweep.realisation: unknown key")):
+                      ("realisation = 3", r"sweep.realisation: unknown key"),
+                      ('set = "fluid.scheme"', r"sweep.set = 'fluid.scheme': a table")):
         sw.write_text(f'[sweep]\nname = "t"\nbase = "base.toml"\n{bad}\n[[case]]\nname = "a"\n')
         with pytest.raises(SceneError, match=what):
             load_sweep(str(sw))
@@ -425,6 +426,21 @@ def test_sweep_errors_name_the_key(tmp_path):
         load_sweep(str(sw))
     sw.write_text('[sweep]\nname = "t"\nbase = "base.toml"\n[[case]]\nname = "a"\n')
     assert cli.main(["sweep", str(sw), "-o", str(tmp_path / "o"), "-n", "0"]) == 2
+
+
+def test_a_sweep_wide_set_changes_every_case_before_its_own(tmp_path):
+    import tomllib
+
+    shutil.copy(SMOKE, tmp_path / "base.toml")
+    sw = tmp_path / "sw.toml"
+    sw.write_text('[sweep]\nname = "t"\nbase = "base.toml"\n'
+                  'set = { "fluid.scheme" = "bdf1-linearised", "fluid.viscosity" = 0.01 }\n'
+                  '[[case]]\nname = "a"\n[[case]]\nname = "b"\n'
+                  'set = { "fluid.viscosity" = 0.02 }\n')
+    texts = case_texts(*load_sweep(str(sw)))
+    got = {c: tomllib.loads(t)["fluid"] for c, t in texts.items()}
+    assert [got[c]["scheme"] for c in "ab"] == ["bdf1-linearised"] * 2
+    assert [got[c]["viscosity"] for c in "ab"] == [0.01, 0.02]
 
 
 def test_sweep_sets_array_entries_and_takes_over_a_run_of_the_same_scene(tmp_path):

@@ -6,6 +6,7 @@ A sweep file names a base scene and its cases, each a set of changes to the base
     [sweep]
     name = "fpp_table3"
     base = "fpp_default.toml"          # relative to the sweep file
+    set = { "fluid.scheme" = "bdf1-linearised" }   # optional: changes to every case, first
     [[case]]
     name = "mu_0.005"
     set = { "fluid.viscosity" = 0.005 }
@@ -149,10 +150,14 @@ def load_sweep(path: str, with_realisations: bool = False):
     for k in ("name", "base"):
         if not isinstance(sw.get(k), str) or not sw.get(k):
             raise SceneError(f"sweep.{k}: missing (a string)")
-    extra = set(sw) - {"name", "base", "realisations"}
+    extra = set(sw) - {"name", "base", "realisations", "set"}
     if extra:
         raise SceneError(f"sweep.{sorted(extra)[0]}: unknown key; allowed: name, base, "
-                         "realisations")
+                         "realisations, set")
+    common = sw.get("set", {})
+    if not isinstance(common, dict):
+        raise SceneError(f"sweep.set = {common!r}: a table of dotted keys and values, e.g. "
+                         "{ \"fluid.scheme\" = \"bdf1-linearised\" }")
     n_real = sw.get("realisations", REALISATIONS)
     if not isinstance(n_real, int) or isinstance(n_real, bool) or n_real < 1:
         raise SceneError(f"sweep.realisations = {n_real!r}: a whole number >= 1 (the runs of "
@@ -178,7 +183,7 @@ def load_sweep(path: str, with_realisations: bool = False):
             raise SceneError(f"{where}.name = {c.get('name')!r}: letters, digits, '-' and '_' "
                              "(it names the case's directory and scene)")
         own = scene_file(c["scene"], f"{where}.scene") if "scene" in c else None
-        cases.append(Case(c["name"], dict(c.get("set", {})), c.get("overlay", ""), own))
+        cases.append(Case(c["name"], {**common, **c.get("set", {})}, c.get("overlay", ""), own))
     if not cases:
         raise SceneError("case: the sweep has no [[case]]")
     names = [c.name for c in cases]
