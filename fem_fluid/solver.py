@@ -178,6 +178,7 @@ class FluidSolver:
         self._alpha_form = a
         self._alpha_hist = None
         u, p = ufl.split(self.w)
+        self._u_ufl, self._mu_eff = u, mu_eff  # for the PCD preconditioner's operators
         v, q = ufl.TestFunctions(W)
         if callable(source) and not isinstance(source, ufl.core.expr.Expr):
             source = source(u)
@@ -266,6 +267,8 @@ class FluidSolver:
         self._jacobian_key = None  # (dt, BDF weights) the kept Jacobian was built with
         self._jacobian_age = 0  # the requests since it was built (0: none built yet)
         self._full_newton = False  # every request builds (a step with a new dt, a retry)
+        self._pcd = None  # the Schur split's PCD (Taylor-Hood, iterative), attached at the 1st J
+        self._pcd_attached = False
         if params.turbulence != "none":
             self.turbulence = self._turbulence_model(u, a)
         self._setup_snes()
@@ -366,7 +369,23 @@ class FluidSolver:
                         pc_fieldsplit_schur_precondition="selfp",
                         fieldsplit_u_ksp_type="preonly", fieldsplit_u_pc_type=amg,
                         fieldsplit_p_ksp_type="preonly", fieldsplit_p_pc_type=amg)
-        opts.update(so.petsc_options)
+            if self.params.element != "P1-P1":
+                # Taylor-Hood has no pressure block: selfp's B diag(F)^-1 B^T misses the
+                # convection, the Schur split takes PCD (pcd.py) instead.  Its velocity block
+                # is a Galerkin convection-diffusion operator at cell Péclet numbers of 10 and
+                # more, on which AMG with Gauss-Seidel smoothing stagnated (500 GMRES iterations
+                # at 1e-6 on DFG 3D-1Z's) and smoothed aggregation with ILU smoothing converged
+                # in 7: the latter, which both PETSc builds have.
+                opts.update(pc_fieldsplit_schur_precondition="a11", fieldsplit_p_pc_type="none",
+                            fieldsplit_u_pc_type="gamg",
+                            fieldsplit_u_mg_levels_ksp_type="richardson",
+                            fieldsplit_u_mg_levels_ksp_max_it=2,
+                            fieldsplit_u_mg_levels_pc_type="bjacobi",
+                            fieldsplit_u_mg_levels_sub_pc_type="ilu")
+        mine = so.petsc_options
+        self._use_pcd = (opts.get("fieldsplit_p_pc_type") == "none" and "fieldsplit_p_pc_type"
+                         not in mine and "pc_fieldsplit_schur_precondition" not in mine)
+        opts.update(mine)
         return opts
 
     def _setup_snes(self):
@@ -404,7 +423,33 @@ class FluidSolver:
             ksp.setFromOptions()
         except PETSc.Error as e:
             raise self._option_error(e) from None
+        if self._use_pcd and self._opts.get("pc_type") == "fieldsplit":
+            self._pcd = self._new_pcd()
         return snes
+
+    def _new_pcd(self):
+        from .pcd import PressureConvectionDiffusion
+
+        fdim = self.gdim - 1
+        self.msh.topology.create_connectivity(fdim, self.gdim)
+        facets = [f for _, _, f in self.bc.inlet_facets]
+        facets = np.unique(np.concatenate(facets)) if facets else np.zeros(0, np.int32)
+        inlet = fem.locate_dofs_topological(self.Q, fdim, facets.astype(np.int32))
+        inv_dt = None if self.params.steady else (self.bdf[0], self.inv_dt)
+        return PressureConvectionDiffusion(
+            self.Q, self.Q_to_W, self.W.dofmap.index_map.size_local, self.rho_c, self._mu_eff,
+            self._alpha_form, self._u_ufl, inv_dt, inlet, self.options_prefix + "fieldsplit_p_",
+            variable_viscosity=self.eddy_viscosity is not None)
+
+    def _attach_pcd(self) -> None:
+        """The PCD context on the Schur split's PC: the split's sub-solvers exist only once the
+        field split is set up, on the first Jacobian."""
+        ksp = self.snes.getKSP()
+        ksp.setUp()
+        pc_p = ksp.getPC().getFieldSplitSubKSP()[1].getPC()
+        pc_p.setType("python")
+        pc_p.setPythonContext(self._pcd)
+        self._pcd_attached = True
 
     def _linearised_snes(self):
         """The SNES of a linearised step: ``corrections`` Newton corrections without a
@@ -526,6 +571,10 @@ class FluidSolver:
         if pen is not None:
             pen.set_beta(A)
             pen.add_jacobian(A)
+        if self._pcd is not None:
+            self._pcd.update()
+            if not self._pcd_attached:
+                self._attach_pcd()
 
     # --- solving ----------------------------------------------------------------------------------
     def _solve(self, snes=None, prebuild: bool = False):

@@ -1,0 +1,68 @@
+"""The ``iterative`` preset for Taylor-Hood P2-P1 in 3D (field-split Schur complement: PCD on the
+pressure, smoothed aggregation with ILU smoothing on the velocity) on a duct flow at Re 25 that
+develops from a parabolic-per-direction inflow: the direct solution to solver tolerance, serially
+and on 2 ranks, in a number of Krylov iterations per Newton step that stays bounded as the mesh
+is refined."""
+
+import numpy as np
+import pytest
+
+import fem_fluid as ff
+from meshes.benchmarks import box
+
+WALLS = ("ymin", "ymax", "zmin", "zmax")
+
+
+def duct(comm, n, preset, steady=True, **kw):
+    tm = box(comm, [0.0, 0.0, 0.0], [1.0, 0.25, 0.25], [4 * n, n, n])
+    bcs = {"xmin": ff.VelocityInlet(profile="parabolic", velocity=1.0), "xmax": ff.Outlet(),
+           **{w: ff.NoSlip() for w in WALLS}}
+    params = ff.FluidParams(density=1.0, viscosity=0.01, element="P2-P1", steady=steady,
+                            solver=ff.SolverOptions(preset=preset), **kw)
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, bcs)
+    return s, tm
+
+
+def _relative_difference(comm, a, b):
+    num = comm.allreduce(float(np.sum((a - b) ** 2)))
+    return np.sqrt(num / comm.allreduce(float(np.sum(b**2))))
+
+
+@pytest.mark.mpi
+def test_taylor_hood_iterative_reproduces_the_direct_solution(comm):
+    w = {}
+    for preset in ("direct", "iterative"):
+        s, _ = duct(comm, 3, preset)
+        s.solve_steady()
+        assert s.preset == preset
+        w[preset] = s.w.x.array[: s.W.dofmap.index_map.size_local].copy()
+    # Newton to rtol 1e-9 from the same start: both reach the discrete solution (1e-13 measured)
+    assert _relative_difference(comm, w["iterative"], w["direct"]) < 1e-8
+
+
+@pytest.mark.mpi
+def test_taylor_hood_krylov_iterations_bounded_under_refinement(comm):
+    """Krylov iterations per Newton step on meshes of h, h/1.5, h/2 (37, 40, 41 measured
+    serially; 40 and 42 on 2 ranks): within the 30 % growth per halving of h that a
+    mesh-independent preconditioner must keep."""
+    per_step = []
+    for n in (2, 3, 4):
+        s, _ = duct(comm, n, "iterative")
+        s.solve_steady()
+        per_step.append(s.stats.linear_iterations / s.stats.newton_iterations)
+    assert per_step[-1] < 1.3 * per_step[0], per_step
+    assert max(per_step) < 100, per_step  # the preset's 1000 is a safeguard, not a budget
+
+
+def test_taylor_hood_iterative_transient_steps_match_direct(comm):
+    """Transient: the BDF weight enters PCD (Cahouet-Chabard's mass term) and the steps agree
+    with the direct solver's."""
+    w, per_step = {}, None
+    for preset in ("direct", "iterative"):
+        s, _ = duct(comm, 2, preset, steady=False, dt=0.02)
+        for _ in range(3):
+            s.step()
+        w[preset] = s.w.x.array[: s.W.dofmap.index_map.size_local].copy()
+        per_step = s.stats.linear_iterations / s.stats.newton_iterations
+    assert _relative_difference(comm, w["iterative"], w["direct"]) < 1e-8
+    assert per_step < 60, per_step
