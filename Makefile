@@ -61,6 +61,7 @@ bench: setup
 	$(PY) benchmarks/fluid_schemes.py
 	$(PY) benchmarks/fpp_schemes.py
 	$(PY) benchmarks/parcel_removal.py
+	$(PY) benchmarks/fluid_scaling.py
 
 bench-quick: setup
 	$(PY) benchmarks/fluid_dfg.py --quick
@@ -68,6 +69,7 @@ bench-quick: setup
 	$(PY) benchmarks/turbulence_channel.py --quick
 	$(PY) benchmarks/turbulence_bfs.py --quick
 	$(PY) benchmarks/fluid_peer.py --quick --out results/bench-quick
+	$(PY) benchmarks/fluid_scaling.py --quick
 
 clean:
 	rm -rf results .venv-latest

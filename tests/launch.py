@@ -1,31 +1,8 @@
-"""Child processes of the tests: an MPI launcher that matches this Python's MPI, and an
-environment without the parent MPI job's variables."""
+"""Child processes of the tests: vansdem_util.launch's launcher and environment."""
 
 import os
-import shutil
 import sys
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-
-def mpirun(n: int) -> list:
-    """The launcher of this Python's MPI: the venv's own (the wheel's MPICH), else the one on
-    PATH; Open MPI needs --oversubscribe for more ranks than cores."""
-    from fem_fluid import dolfinx_api as dx
-
-    here = os.path.join(os.path.dirname(sys.executable), "mpirun")
-    launcher = here if os.path.exists(here) else shutil.which("mpirun")
-    extra = ["--oversubscribe"] if "Open MPI" in dx.MPI.Get_library_version() else []
-    return [launcher, *extra, "-n", str(n)]
-
-
-def child_env() -> dict:
-    """The environment of a child MPI job: not the MPI job's variables this process may have
-    inherited (pytest-xdist's workers are started by an MPI process; with them the child
-    mpirun fails at once, silently)."""
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("OMPI_", "PMIX_", "OPAL_", "PRTE_", "PMI_", "HYDRA_"))}
-    # more ranks than cores: Open MPI's waiting ranks yield the core instead of spinning
-    env.update(PYTHONPATH=ROOT, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_mpi_yield_when_idle="1")
-    return env
+from vansdem_util.launch import ROOT, child_env, mpirun  # noqa: E402,F401
