@@ -49,9 +49,12 @@ CASES = [("P1-P1", 0, "direct"), ("P1-P1", 0, "iterative"),
          ("P1-P1", 2, "direct"), ("P1-P1", 2, "iterative"),
          ("P2-P1", 2, "iterative")]
 MPI_CHECK = [("P2-P1", 0, "iterative", n) for n in (1, 2, 4, 8)]
+# the device's fluid (fpp_default.toml) at its levels, about 4k to 1e6 tetrahedra
+DEVICE = [("device", lv, p) for lv in ("coarse", "medium", "fine", "finer", "finest")
+          for p in ("direct", "iterative")]
 COLUMNS = ["element", "level", "preset", "ranks", "status", "cells", "dofs", "newton", "krylov",
-           "krylov_per_newton_max", "wall_s", "mesh_s", "setup_s", "peak_rss_gb_per_rank",
-           "cD", "cL", "err_cD", "err_cL"]
+           "krylov_per_newton_max", "wall_s", "wall_per_step_s", "mesh_s", "setup_s",
+           "peak_rss_gb_per_rank", "cD", "cL", "err_cD", "err_cL"]
 
 
 def worker(element: str, level: int, preset: str) -> None:
@@ -96,9 +99,53 @@ def worker(element: str, level: int, preset: str) -> None:
         print("ROW " + json.dumps(row), flush=True)
 
 
+def worker_device(level: str, preset: str, spinup_steps: int = 5, steps: int = 10) -> None:
+    """Under mpirun: the default device scene's fluid alone (P1-P1, realizable k-ε, wall
+    functions) on the fpp mesh of ``level``: ``spinup_steps`` steps of the scene's spin-up step
+    from rest, then ``steps`` of its coupled step, timed; rank 0 prints its row as JSON."""
+    import dataclasses
+    import resource
+
+    import fem_fluid as ff
+    from coupling.app.scene import load_scene
+    from fem_fluid import dolfinx_api as dx
+    from meshes import generators
+
+    comm = dx.MPI.COMM_WORLD
+    sc = load_scene(os.path.join(os.path.dirname(HERE), "scenes", "fpp_default.toml"))
+    t0 = time.perf_counter()
+    tm = generators.load("fpp", comm, **dict(sc.mesh.generator_params(), level=level))
+    mesh_s = time.perf_counter() - t0
+    fp = sc.fluid.params
+    params = dataclasses.replace(fp, solver=dataclasses.replace(fp.solver, preset=preset))
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, sc.fluid.boundaries)
+    row = dict(element="device", level=level, preset=preset, ranks=comm.size,
+               cells=tm.num_cells(), dofs=s.num_dofs, mesh_s=mesh_s, setup_s=s.setup_s)
+    try:
+        for _ in range(spinup_steps):
+            s.step(sc.coupling.spinup_dt)
+        st0 = dataclasses.replace(s.stats)
+        comm.barrier()
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            s.step(fp.dt)
+        comm.barrier()
+        row.update(status="converged", wall_s=time.perf_counter() - t0,
+                   wall_per_step_s=(time.perf_counter() - t0) / steps,
+                   newton=s.stats.newton_iterations - st0.newton_iterations,
+                   krylov=s.stats.linear_iterations - st0.linear_iterations)
+    except ff.FluidError as e:
+        row["status"] = f"failed: {e}".replace(",", ";")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    row["peak_rss_gb_per_rank"] = comm.allreduce(rss, op=dx.MPI.MAX)
+    if comm.rank == 0:
+        print("ROW " + json.dumps(row), flush=True)
+
+
 def run_case(element, level, preset, ranks, timeout_s):
-    cmd = mpirun(ranks) + [sys.executable, os.path.abspath(__file__), "--case", element,
-                           str(level), preset]
+    kind = ["--device", str(level), preset] if element.startswith("device") else [
+        "--case", element, str(level), preset]
+    cmd = mpirun(ranks) + [sys.executable, os.path.abspath(__file__), *kind]
     t0 = time.perf_counter()
     try:
         out = subprocess.run(cmd, capture_output=True, text=True, env=child_env(),
@@ -110,14 +157,14 @@ def run_case(element, level, preset, ranks, timeout_s):
     if rows:
         return rows[0]
     tail = (out.stderr.strip().splitlines() or ["no output"])[-1][:200].replace(",", ";")
+    killed = out.returncode < 0 or out.returncode == 137  # SIGKILL: the kernel's OOM killer
+    why = "killed: out of memory?" if killed else "failed"
     return dict(element=element, level=level, preset=preset, ranks=ranks,
-                wall_s=time.perf_counter() - t0,
-                status=f"exit {out.returncode} (killed: out of memory?): {tail}"
-                if out.returncode < 0 or out.returncode == 137 else f"exit {out.returncode}: {tail}")
+                wall_s=time.perf_counter() - t0, status=f"exit {out.returncode} ({why}): {tail}")
 
 
 def _key(r):
-    return (r["element"], int(r["level"]), r["preset"], int(r["ranks"]))
+    return (r["element"], str(r["level"]), r["preset"], int(r["ranks"]))
 
 
 def load(path):
@@ -138,7 +185,8 @@ def plot(rows, path):
 
     plt = pyplot()
     ok = [r for r in rows if r.get("status") == "converged" and int(r["ranks"]) == RANKS]
-    fig, ax = plt.subplots(1, 3, figsize=(16, 4.8))
+    fig, ax = plt.subplots(2, 2, figsize=(12, 9))
+    ax = ax.ravel()
     for element, marker in (("P1-P1", "o"), ("P2-P1", "s")):
         for preset, ls in (("direct", "--"), ("iterative", "-")):
             rr = sorted((r for r in ok if r["element"] == element and r["preset"] == preset),
@@ -153,6 +201,15 @@ def plot(rows, path):
             ax[0].loglog(t, e, ls, marker=marker, label=lab)
             ax[1].loglog(n, t, ls, marker=marker, label=f"{lab} (slope {slope(n, t):.2f})")
             ax[2].loglog(n, m, ls, marker=marker, label=f"{lab} (slope {slope(n, m):.2f})")
+    for preset, ls in (("direct", "--"), ("iterative", "-")):
+        rr = sorted((r for r in ok if r["element"] == "device" and r["preset"] == preset),
+                    key=lambda r: int(r["dofs"]))
+        if rr:
+            n = np.array([float(r["dofs"]) for r in rr])
+            t = np.array([float(r["wall_per_step_s"]) for r in rr])
+            ax[3].loglog(n, t, ls, marker="^", label=f"{preset} (slope {slope(n, t):.2f})")
+    ax[3].set(xlabel="dofs", ylabel="wall time per coupled step [s]",
+              title="device fluid (fpp_default: P1-P1, k-ε), steps of dt_f")
     ax[0].set(xlabel="wall time of the solve [s]", ylabel="|cD / cD_ref - 1|",
               title="work-precision, DFG 3D-1Z")
     ax[1].set(xlabel="dofs", ylabel="wall time [s]", title=f"cost ({RANKS} ranks)")
@@ -167,6 +224,7 @@ def plot(rows, path):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", nargs=3, metavar=("ELEMENT", "LEVEL", "PRESET"))
+    ap.add_argument("--device", nargs=2, metavar=("LEVEL", "PRESET"))
     ap.add_argument("--quick", action="store_true", help="level 0 only")
     ap.add_argument("--force", action="store_true", help="rerun cases already in the CSV")
     ap.add_argument("--timeout", type=float, default=4 * 3600, help="per case [s]")
@@ -174,10 +232,15 @@ def main():
     if a.case:
         worker(a.case[0], int(a.case[1]), a.case[2])
         return
+    if a.device:
+        worker_device(*a.device)
+        return
     name = "fluid_scaling_quick" if a.quick else "fluid_scaling"
     csv_path = os.path.join(RESULTS, name + ".csv")
     plan = [(e, lv, p, RANKS) for e, lv, p in CASES if not a.quick or lv == 0]
     plan += [c for c in MPI_CHECK if c not in plan and (not a.quick or c[3] <= 2)]
+    plan += [(e, lv, p, RANKS) for e, lv, p in DEVICE if not a.quick or lv == "coarse"]
+    plan = [(e, str(lv), p, r) for e, lv, p, r in plan]
     rows = [] if a.force else load(csv_path)
     done = {_key(r) for r in rows}
     for k, case in enumerate(plan, 1):

@@ -39,8 +39,9 @@ class PressureConvectionDiffusion:
     owned dofs (``n_owned_W`` of them) number the split; ``u`` the convecting velocity (a UFL
     expression of the solver's iterate), ``inv_dt`` its BDF weight over the step (None: steady),
     ``inlet_dofs`` the pressure dofs of the inflow boundary (empty: :math:`A_p` is pinned at one
-    dof instead).  Inner solvers: ``{prefix}pcd_mass_`` (CG/Jacobi; the lumped and the consistent
-    P1 mass differ by a factor 5 at most) and ``{prefix}pcd_laplace_`` (one AMG cycle).
+    dof instead).  Inner solvers: ``{prefix}pcd_mass_`` (CG/Jacobi: the Jacobi-scaled P1 mass
+    matrix of tetrahedra has a condition number of at most 5, Wathen 1987) and
+    ``{prefix}pcd_laplace_`` (one AMG cycle).
     """
 
     def __init__(self, Q, Q_to_W, n_owned_W: int, rho, mu_eff, alpha, u, inv_dt, inlet_dofs,

@@ -511,10 +511,10 @@ class FluidSolver:
         return len(r) >= 2 and (r[-1] <= so.linearised_rtol * r[0] or r[-1] <= so.atol)
 
     def __del__(self):
-        try:
+        try:  # this solver's options, its preset's and its sub-solvers' (PCD's) defaults
             opts = PETSc.Options()
-            for k in self._opts:
-                del opts[self.options_prefix + k]
+            for k in [k for k in opts.getAll() if k.startswith(self.options_prefix)]:
+                del opts[k]
         except Exception:  # interpreter shutdown or a failed constructor
             pass
 

@@ -34,7 +34,8 @@ the radii and the 71,857 tetrahedra; the rest are choices, each a parameter:
   the tool, short enough to stay cheap; the inlet profile is imposed on its face anyway.
 
 Sizes: ``level`` coarse (tests, a few thousand cells), medium, fine (about 72k tetrahedra, like
-the seed's 71,857).  The inlet rims are resolved at every level (40 segments per circle, so the
+the seed's 71,857), and for the solvers' scaling benchmark finer and finest (the fine sizes
+times 0.62 and 0.42: about 3e5 and 1e6 tetrahedra).  The inlet rims are resolved at every level (40 segments per circle, so the
 inlet area is within 0.5 % of pi D^2 / 4), and the mesh is refined near the inlets and the
 workpiece.
 
@@ -59,7 +60,8 @@ DEFAULTS = dict(inlet_diameter=0.02, rotation=0.0, injection_angle=25.0, swirl_o
 
 ALGO3D = 10  # HXT: min radius ratio 0.2 where Delaunay (1) left 0.02 slivers
 # far-field size, size over the workpiece and in the passage (m)
-LEVELS = {"coarse": (0.018, 0.009), "medium": (0.0068, 0.0040), "fine": (0.0042, 0.0025)}
+LEVELS = {"coarse": (0.018, 0.009), "medium": (0.0068, 0.0040), "fine": (0.0042, 0.0025),
+          "finer": (0.0026, 0.00155), "finest": (0.00175, 0.00104)}
 
 
 def check(p: dict) -> dict:

@@ -66,3 +66,20 @@ def test_taylor_hood_iterative_transient_steps_match_direct(comm):
         per_step = s.stats.linear_iterations / s.stats.newton_iterations
     assert _relative_difference(comm, w["iterative"], w["direct"]) < 1e-8
     assert per_step < 60, per_step
+
+
+def test_solver_options_leave_the_database_with_the_solver(comm):
+    """The preset's options and PCD's inner solvers' defaults live under the solver's prefix and
+    go with it (a long run builds solvers again and again: mesh levels, restarts)."""
+    import gc
+
+    from fem_fluid import dolfinx_api as dx
+
+    s, _ = duct(comm, 2, "iterative")
+    s.solve_steady()
+    prefix = s.options_prefix
+    mine = [k for k in dx.PETSc.Options().getAll() if k.startswith(prefix)]
+    assert any("pcd_mass_" in k for k in mine) and any("pcd_laplace_" in k for k in mine)
+    del s
+    gc.collect()
+    assert not [k for k in dx.PETSc.Options().getAll() if k.startswith(prefix)]
