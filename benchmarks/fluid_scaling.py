@@ -216,7 +216,8 @@ def plot(rows, path):
     ax[2].set(xlabel="dofs", ylabel="peak memory per rank [GB]", title="memory")
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
-        a.legend(fontsize=8)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 

@@ -8,18 +8,24 @@ import numpy as np
 import pytest
 
 import fem_fluid as ff
+from fem_fluid import dolfinx_api as dx
 from meshes.benchmarks import box
 
 WALLS = ("ymin", "ymax", "zmin", "zmax")
 
 
-def duct(comm, n, preset, steady=True, **kw):
+def duct(comm, n, preset, steady=True, eddy_viscosity=None, **kw):
     tm = box(comm, [0.0, 0.0, 0.0], [1.0, 0.25, 0.25], [4 * n, n, n])
     bcs = {"xmin": ff.VelocityInlet(profile="parabolic", velocity=1.0), "xmax": ff.Outlet(),
            **{w: ff.NoSlip() for w in WALLS}}
     params = ff.FluidParams(density=1.0, viscosity=0.01, element="P2-P1", steady=steady,
                             solver=ff.SolverOptions(preset=preset), **kw)
-    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, bcs)
+    mu_t = None
+    if eddy_viscosity is not None:  # a DG0 field of the given expression in x
+        mu_t = dx.dolfinx.fem.Function(dx.functionspace(tm.mesh, dx.element("DG", tm.mesh, 0)))
+        mu_t.interpolate(eddy_viscosity)
+    s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, bcs,
+                       eddy_viscosity=mu_t)
     return s, tm
 
 
@@ -73,8 +79,6 @@ def test_solver_options_leave_the_database_with_the_solver(comm):
     go with it (a long run builds solvers again and again: mesh levels, restarts)."""
     import gc
 
-    from fem_fluid import dolfinx_api as dx
-
     s, _ = duct(comm, 2, "iterative")
     s.solve_steady()
     prefix = s.options_prefix
@@ -83,3 +87,16 @@ def test_solver_options_leave_the_database_with_the_solver(comm):
     del s
     gc.collect()
     assert not [k for k in dx.PETSc.Options().getAll() if k.startswith(prefix)]
+
+
+def test_taylor_hood_iterative_with_a_varying_eddy_viscosity(comm):
+    """An eddy viscosity that varies fivefold across the duct: PCD's mass term is weighted by
+    1/μ_eff (its own mass matrix) and the solution is the direct one."""
+    w = {}
+    for preset in ("direct", "iterative"):
+        s, _ = duct(comm, 2, preset, eddy_viscosity=lambda x: 0.04 * x[1] / 0.25 + 0.0 * x[0])
+        s.solve_steady()
+        if preset == "iterative":
+            assert s._pcd.Mv is not None
+        w[preset] = s.w.x.array[: s.W.dofmap.index_map.size_local].copy()
+    assert _relative_difference(comm, w["iterative"], w["direct"]) < 1e-8
