@@ -47,7 +47,8 @@ from .errors import FluidError  # noqa: E402
 
 __all__ = [
     "MPI", "PETSc", "ScalarType", "VERSION", "HAS_ADIOS2",
-    "cpp_mesh", "geometry_degree", "element", "mixed_element", "functionspace", "element_degree",
+    "cpp_mesh", "geometry_degree", "element", "mixed_element", "functionspace", "collapse",
+    "element_degree",
     "form", "one_subdomain_data", "interpolation_points", "expression", "petsc_vec",
     "create_vector", "create_matrix",
     "assemble_matrix", "assemble_vector", "apply_lifting", "set_bc", "scatter_reverse_add",
@@ -107,6 +108,13 @@ def mixed_element(elements):
 
 def functionspace(msh, elem):
     return dolfinx.fem.functionspace(msh, elem) if _MODERN else dolfinx.fem.FunctionSpace(msh, elem)
+
+
+def collapse(sub):
+    """The collapsed space of a subspace and its dofs' local indices in the parent, as a flat
+    integer array (0.11 returns the map as an array of shape (1, n))."""
+    V, to_parent = sub.collapse()
+    return V, np.asarray(to_parent, dtype=np.int64).reshape(-1)
 
 
 def element_degree(V) -> int:

@@ -25,7 +25,6 @@ import numpy as np
 import ufl
 
 from . import _dolfinx as dx
-from .errors import FluidError
 from .linear import make_ksp, petsc_has
 
 PETSc = dx.PETSc
@@ -47,12 +46,18 @@ class PressureConvectionDiffusion:
     def __init__(self, Q, Q_to_W, n_owned_W: int, rho, mu_eff, alpha, u, inv_dt, inlet_dofs,
                  prefix: str, variable_viscosity: bool):
         comm = Q.mesh.comm
-        nq = Q.dofmap.index_map.size_local
-        own = np.asarray(Q_to_W[:nq])
-        if np.any(own >= n_owned_W) or np.any(np.asarray(Q_to_W[nq:]) < n_owned_W):
-            raise FluidError("PCD: the collapsed pressure space does not own the mixed space's "
-                             "owned pressure dofs (an unsupported DOLFINx dof layout)")
-        self._perm = np.argsort(own)  # the split's k-th dof is Q's owned dof _perm[k]
+        im = Q.dofmap.index_map
+        nq = im.size_local
+        # The split numbers the mixed space's owned pressure dofs in their order there; nothing
+        # in DOLFINx promises that the collapsed space owns the same ones, so the split's k-th
+        # dof is Q's global dof _q_global[k], reached by a scatter
+        Q_to_W = np.asarray(Q_to_W)
+        mine = np.flatnonzero(Q_to_W < n_owned_W)
+        q_local = mine[np.argsort(Q_to_W[mine])]
+        ghosts = np.asarray(im.ghosts, dtype=np.int64)
+        self._q_global = np.where(q_local < nq, q_local + im.local_range[0],
+                                  ghosts[np.maximum(q_local - nq, 0)] if len(ghosts) else 0)
+        self._scatter = None  # made at the first application, from the split's vector
         p, q = ufl.TrialFunction(Q), ufl.TestFunction(Q)
         self._coeff_alpha = not isinstance(alpha, (int, float))
         self._m = dx.form(alpha * p * q * ufl.dx)
@@ -101,7 +106,14 @@ class PressureConvectionDiffusion:
 
     def apply(self, pc, x, y) -> None:
         xq, yq, t, s = self._x, self._y, self._t, self._s
-        xq.array[self._perm] = x.array_r
+        if self._scatter is None:
+            start = x.getOwnershipRange()[0]
+            src = PETSc.IS().createStride(x.getLocalSize(), first=start, step=1, comm=x.comm)
+            dst = PETSc.IS().createGeneral(self._q_global.astype(PETSc.IntType), comm=x.comm)
+            self._scatter = PETSc.Scatter().create(x, src, xq, dst)
+        forward, reverse = PETSc.ScatterMode.FORWARD, PETSc.ScatterMode.REVERSE
+        insert = PETSc.InsertMode.INSERT_VALUES
+        self._scatter.scatter(x, xq, insert, forward)
         s.array[:] = xq.array_r
         s.array[self._inlet_owned] = 0.0  # A_p's zero pressure on the inflow boundary
         self.ksp_a.solve(s, t)  # t = A_p^{-1} x
@@ -116,7 +128,8 @@ class PressureConvectionDiffusion:
         c = 0.0 if self._inv_dt is None else float(self._rho.value) * _value(self._inv_dt)
         if c:
             yq.axpy(c, t)
-        y.array[:] = -yq.array_r[self._perm]
+        yq.scale(-1.0)
+        self._scatter.scatter(yq, y, insert, reverse)
 
 
 def _value(c) -> float:

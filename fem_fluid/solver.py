@@ -135,10 +135,8 @@ class FluidSolver:
         Ve = dx.element("Lagrange", msh, ku, shape=(gdim,))
         Qe = dx.element("Lagrange", msh, 1)
         self.W = dx.functionspace(msh, dx.mixed_element([Ve, Qe]))
-        self.V, self.V_to_W = self.W.sub(0).collapse()
-        self.Q, self.Q_to_W = self.W.sub(1).collapse()
-        self.V_to_W = np.asarray(self.V_to_W)
-        self.Q_to_W = np.asarray(self.Q_to_W)
+        self.V, self.V_to_W = dx.collapse(self.W.sub(0))
+        self.Q, self.Q_to_W = dx.collapse(self.W.sub(1))
         W = self.W
         self.w = fem.Function(W, name="w")
         self.w_n = fem.Function(W)
