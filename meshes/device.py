@@ -35,9 +35,9 @@ the radii and the 71,857 tetrahedra; the rest are choices, each a parameter:
 
 Sizes: ``level`` coarse (tests, a few thousand cells), medium, fine (about 72k tetrahedra, like
 the seed's 71,857), and for the solvers' scaling benchmark finer and finest (the fine sizes
-times 0.62 and 0.42: about 3e5 and 1e6 tetrahedra).  The inlet rims are resolved at every level (40 segments per circle, so the
-inlet area is within 0.5 % of pi D^2 / 4), and the mesh is refined near the inlets and the
-workpiece.
+times 0.62 and 0.42: 269,277 tetrahedra, and about 1e6).  The inlet rims are resolved at every
+level (40 segments per circle, so the inlet area is within 0.5 % of pi D^2 / 4), and the mesh
+is refined near the inlets and the workpiece.
 
 Physical groups: ``inlet_1``, ``inlet_2``, ``inlet_3``, ``outlet``, ``wall`` (tool and the
 inlet pipes), ``workpiece`` and the volume ``fluid``.
