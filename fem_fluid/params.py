@@ -72,11 +72,11 @@ class SolverOptions:
     """Nonlinear and linear solver settings.
 
     ``preset``: ``direct`` (MUMPS LU), ``iterative`` (FGMRES + block upper-triangular Schur
-    field split; P1-P1: one AMG cycle per block, hypre where PETSc has it, else GAMG, on PETSc's
-    selfp Schur approximation; Taylor-Hood: the pressure convection-diffusion approximation of
-    ``pcd.py`` on the Schur block, one smoothed-aggregation cycle with ILU smoothing on the
-    velocity block; a scene's ``fieldsplit_p_pc_type`` or ``pc_fieldsplit_schur_precondition``
-    replaces PCD), ``asm`` (GMRES +
+    field split, one smoothed-aggregation cycle with ILU smoothing on the velocity block;
+    P1-P1: PETSc's selfp Schur approximation with one hypre cycle of l1-Jacobi smoothing
+    (without hypre: GAMG on both blocks with its own smoothing); Taylor-Hood: the pressure
+    convection-diffusion approximation of ``pcd.py`` on the Schur block, which a scene's
+    ``fieldsplit_p_pc_type`` or ``pc_fieldsplit_schur_precondition`` replaces), ``asm`` (GMRES +
     additive Schwarz with ILU sub-solves; for P1-P1 only, ILU breaks down on the zero pressure
     block of Taylor-Hood), ``auto`` (direct up to ``direct_max_dofs`` dofs in 2D and a quarter
     of that in 3D, iterative above).

@@ -381,7 +381,10 @@ class FluidSolver:
                 if petsc_has("hypre"):
                     opts.update(fieldsplit_p_pc_type="hypre",
                                 fieldsplit_p_pc_hypre_boomeramg_relax_type_all="l1scaled-Jacobi")
-                else:
+                else:  # GAMG on the selfp matrix stalled behind the ILU-smoothed velocity
+                    # cycle on 2 ranks (DFG 3D-1Z, PETSc 3.24): GAMG's own smoothing on both
+                    for k in [k for k in opts if k.startswith("fieldsplit_u_mg_levels_")]:
+                        del opts[k]
                     opts.update(fieldsplit_p_pc_type="gamg")
                 opts.update(pc_fieldsplit_schur_precondition="selfp")
             else:
