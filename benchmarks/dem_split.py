@@ -33,6 +33,8 @@ import dem_peer  # noqa: E402
 import numpy as np  # noqa: E402
 from _common import write_csv  # noqa: E402
 
+from vansdem_util import launch  # noqa: E402
+
 EVERY = 50  # steps between hand-overs
 
 
@@ -130,12 +132,11 @@ def serial(st, steps, threads, repeat):
 def mpirun(state_path, steps, repeat, ranks=2):
     exe = [sys.executable, os.path.abspath(__file__), "--worker", "--state", state_path,
            "--steps", str(steps), "--repeat", str(repeat)]
-    root = ["--allow-run-as-root", "--oversubscribe"] if os.geteuid() == 0 else []
     with tempfile.TemporaryDirectory() as tmp:
         res = os.path.join(tmp, "split")
-        env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1")
-        subprocess.run(["mpirun", "-n", str(ranks)] + root + exe + ["--result", res],
-                       check=True, env=env)
+        env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1",
+                   OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+        subprocess.run(launch.mpirun(ranks) + exe + ["--result", res], check=True, env=env)
         with open(res + ".json") as f:
             info = json.load(f)
         return info, np.load(res + ".npy")

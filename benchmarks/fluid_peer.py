@@ -47,6 +47,7 @@ import numpy as np  # noqa: E402
 from _common import pyplot, write_csv  # noqa: E402
 
 from coupling.app.text import fmt  # noqa: E402
+from vansdem_util.launch import mpirun  # noqa: E402
 
 CD_REF, CL_REF = 5.57953523384, 0.010618948146
 RESULTS = os.path.join(HERE, "results")
@@ -84,14 +85,6 @@ def ensure_openfoam() -> None:
     subprocess.run(cmd, check=True, env=dict(os.environ, DEBIAN_FRONTEND="noninteractive"))
 
 
-def _mpirun() -> list[str]:
-    exe = shutil.which("mpirun") or "mpirun"
-    out = subprocess.run([exe, "--version"], capture_output=True, text=True).stdout
-    if "Open MPI" in out or "OpenRTE" in out:
-        return [exe, "--oversubscribe"] + (["--allow-run-as-root"] if os.geteuid() == 0 else [])
-    return [exe]
-
-
 def worker(case: str, element: str, level: int, dt: float) -> None:
     """Under mpirun: one vansdem DFG 2D-1 solve or 2D-2 run; rank 0 prints its row as JSON."""
     import fluid_dfg
@@ -112,8 +105,8 @@ def worker(case: str, element: str, level: int, dt: float) -> None:
 def _vansdem_row(case: str, element: str, level: int, dt: float = 0.0) -> dict:
     env = dict(os.environ, PYTHONPATH=os.path.dirname(HERE), OMPI_ALLOW_RUN_AS_ROOT="1",
                OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", NUMBA_NUM_THREADS="1")
-    p = subprocess.run(_mpirun() + ["-n", str(RANKS), sys.executable, os.path.abspath(__file__),
-                                    "--worker", case, element, str(level), str(dt)],
+    p = subprocess.run(mpirun(RANKS) + [sys.executable, os.path.abspath(__file__),
+                                        "--worker", case, element, str(level), str(dt)],
                        capture_output=True, text=True, env=env)
     rows = [ln[4:] for ln in p.stdout.splitlines() if ln.startswith("ROW ")]
     if p.returncode != 0 or not rows:

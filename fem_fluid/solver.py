@@ -360,37 +360,36 @@ class FluidSolver:
             opts.update(ksp_type="gmres", ksp_gmres_restart=200, ksp_rtol=1e-8, pc_type="asm",
                         pc_asm_overlap=1, sub_pc_type="ilu", sub_pc_factor_levels=1)
         else:  # iterative: block upper-triangular Schur preconditioner, one AMG cycle per block
+            opts.update(ksp_type="fgmres", ksp_gmres_restart=200, ksp_rtol=1e-6,
+                        ksp_max_it=1000, pc_type="fieldsplit", pc_fieldsplit_type="schur",
+                        pc_fieldsplit_schur_fact_type="upper",
+                        fieldsplit_u_ksp_type="preonly", fieldsplit_u_pc_type="gamg",
+                        fieldsplit_p_ksp_type="preonly")
             # The velocity block is a convection-diffusion operator at cell Péclet numbers of
             # 10 and more, on which AMG with Gauss-Seidel smoothing stagnated (hypre and GAMG:
             # 500 GMRES iterations at 1e-6 on DFG 3D-1Z's Taylor-Hood block; 300 per Newton
             # step on the device's P1-P1 spin-up) and smoothed aggregation with ILU smoothing
             # converged (7; 6): that, which both PETSc builds have.
-            opts.update(ksp_type="fgmres", ksp_gmres_restart=200, ksp_rtol=1e-6,
-                        ksp_max_it=1000, pc_type="fieldsplit", pc_fieldsplit_type="schur",
-                        pc_fieldsplit_schur_fact_type="upper",
-                        fieldsplit_u_ksp_type="preonly", fieldsplit_u_pc_type="gamg",
-                        fieldsplit_u_mg_levels_ksp_type="richardson",
-                        fieldsplit_u_mg_levels_ksp_max_it=2,
-                        fieldsplit_u_mg_levels_pc_type="bjacobi",
-                        fieldsplit_u_mg_levels_sub_pc_type="ilu",
-                        fieldsplit_p_ksp_type="preonly")
+            ilu_smoothing = dict(fieldsplit_u_mg_levels_ksp_type="richardson",
+                                 fieldsplit_u_mg_levels_ksp_max_it=2,
+                                 fieldsplit_u_mg_levels_pc_type="bjacobi",
+                                 fieldsplit_u_mg_levels_sub_pc_type="ilu")
             if self.params.element == "P1-P1":
                 # PETSc's selfp Schur matrix, PSPG's block minus B diag(F)^-1 B^T; hypre's
                 # hybrid Gauss-Seidel failed on it in the device's first small step (where
                 # PSPG's τ/Δt = 10 weights its rows), l1-Jacobi smoothing did not
+                opts.update(pc_fieldsplit_schur_precondition="selfp")
                 if petsc_has("hypre"):
-                    opts.update(fieldsplit_p_pc_type="hypre",
+                    opts.update(ilu_smoothing, fieldsplit_p_pc_type="hypre",
                                 fieldsplit_p_pc_hypre_boomeramg_relax_type_all="l1scaled-Jacobi")
                 else:  # GAMG on the selfp matrix stalled behind the ILU-smoothed velocity
                     # cycle on 2 ranks (DFG 3D-1Z, PETSc 3.24): GAMG's own smoothing on both
-                    for k in [k for k in opts if k.startswith("fieldsplit_u_mg_levels_")]:
-                        del opts[k]
                     opts.update(fieldsplit_p_pc_type="gamg")
-                opts.update(pc_fieldsplit_schur_precondition="selfp")
             else:
                 # Taylor-Hood has no pressure block: selfp's B diag(F)^-1 B^T misses the
                 # convection, the Schur split takes PCD (pcd.py) instead
-                opts.update(pc_fieldsplit_schur_precondition="a11", fieldsplit_p_pc_type="none")
+                opts.update(ilu_smoothing, pc_fieldsplit_schur_precondition="a11",
+                            fieldsplit_p_pc_type="none")
         mine = so.petsc_options
         self._use_pcd = (opts.get("fieldsplit_p_pc_type") == "none" and "fieldsplit_p_pc_type"
                          not in mine and "pc_fieldsplit_schur_precondition" not in mine)
