@@ -592,18 +592,26 @@ def test_a_dense_bed_whose_exchange_amplifies_is_warned_about(tmp_path):
 @pytest.mark.slow
 def test_the_continuity_exchange_lets_a_dense_bed_settle_calmly(tmp_path):
     """The same bed with ``exchange = "continuity"``: it settles and packs (mean particle
-    velocity -1.9 mm/s at 0.3-0.6 s, -3e-5 m/s at 1.43 s); the amplification stays below 1
-    (measured 0.008 at the start, 1e-12 once packed) and the pressure drop over the bed, less
-    the hydrostatic part, within -1.0 ... 1.9 x the bed's buoyant weight per area (its
-    step-to-step jumps come from particles crossing cell faces; the held exchange swings by
-    80 x that weight at 1 s)."""
+    velocity -1.9 mm/s at 0.3-0.6 s, below 1e-4 m/s at 1.5 s); the amplification stays below 1
+    (measured 0.03 at the start, 1e-13 once packed).  The pressure drop over the bed, less the
+    hydrostatic part, alternates from step to step once the bed packs (its particles rattle at
+    up to 4 mm/s while their mean settles at 4e-5 m/s, and ∂α/∂t drives the pressure), so
+    single steps are no measure of it:
+    averaged over 10 steps (20 ms) it stays within the physical 0 ... 1 x the bed's buoyant
+    weight per area, with 10 % for the P1 pressure's overshoot at the bed's ends (+9 % in the
+    fluidised bed above), and its step-to-step jumps below 5 x that weight (the held exchange
+    swings by 80 x at 1 s).  Measured in three realisations (the inlet velocity changed by
+    ±1e-4 relative): the average 0.07-0.10 ... 1.019, the jumps at most 2.8-3.5 x, the single
+    steps -1.6 ... 2.2 x."""
     said, h = _dense_bed(tmp_path, 1.5, "continuity")
     assert not [m for m in said if AMPLIFYING in m]
     assert h["exchange_amplification"].max() < 1.0
     bench = _bed_benchmark()
     weight = 3840 * bench._weight() / bench.AREA  # 37 Pa
     bed = (h["dp"] - bench.RHO * bench.G * 0.023) / weight  # probes 23 mm apart
-    assert bed.min() > -1.5 and bed.max() < 2.5, (bed.min(), bed.max())
+    mean = np.convolve(bed, np.ones(10) / 10, mode="valid")
+    assert mean.min() > 0.0 and mean.max() < 1.1, (mean.min(), mean.max())
+    assert np.abs(np.diff(bed)).max() < 5.0, np.abs(np.diff(bed)).max()
     assert abs(h["vz_mean"][-1]) < 1e-4 < abs(h["vz_mean"][h["t"] < 0.6]).max()
 
 
