@@ -424,7 +424,9 @@ class FluidSolver:
         if self._opts.get("pc_type") == "fieldsplit":
             pc = ksp.getPC()
             pc.setType("fieldsplit")
-            pc.setFieldSplitIS(("u", self._index_set(self.V_to_W)),
+            # the velocity split in blocks of gdim (a node's components, consecutive in W):
+            # GAMG then aggregates nodes, not single components
+            pc.setFieldSplitIS(("u", self._index_set(self.V_to_W, self.gdim)),
                                ("p", self._index_set(self.Q_to_W)))
         try:
             snes.setFromOptions()
@@ -526,12 +528,18 @@ class FluidSolver:
         except Exception:  # interpreter shutdown or a failed constructor
             pass
 
-    def _index_set(self, sub_to_W):
+    def _index_set(self, sub_to_W, bs: int = 1):
         im = self.W.dofmap.index_map
         n_own = im.size_local * self.W.dofmap.index_map_bs
-        own = sub_to_W[sub_to_W < n_own]
-        return PETSc.IS().createGeneral(np.sort(own + im.local_range[0]).astype(np.int32),
-                                        comm=self.comm)
+        own = np.sort(sub_to_W[sub_to_W < n_own] + im.local_range[0]).astype(np.int32)
+        iset = PETSc.IS().createGeneral(own, comm=self.comm)
+        blocked = len(own) % bs == 0
+        if bs > 1 and blocked:
+            blocks = own.reshape(-1, bs)
+            blocked = bool(np.all(blocks - blocks[:, :1] == np.arange(bs)))
+        if bs > 1 and self.comm.allreduce(blocked, op=dx.MPI.LAND):  # (else GAMG aggregates dofs)
+            iset.setBlockSize(bs)
+        return iset
 
     # --- SNES callbacks -------------------------------------------------------------------------
     def _sync(self, x):

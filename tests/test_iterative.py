@@ -42,6 +42,9 @@ def test_taylor_hood_iterative_reproduces_the_direct_solution(comm):
         s.solve_steady()
         assert s.preset == preset
         w[preset] = s.w.x.array[: s.W.dofmap.index_map.size_local].copy()
+        if preset == "iterative":  # GAMG aggregates the velocity by node (its 3 components)
+            A_u = s.snes.getKSP().getPC().getFieldSplitSubKSP()[0].getOperators()[0]
+            assert A_u.getBlockSize() == 3
     # Newton to rtol 1e-9 from the same start: both reach the discrete solution (1e-13 measured)
     assert _relative_difference(comm, w["iterative"], w["direct"]) < 1e-8
 
