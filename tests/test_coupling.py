@@ -596,13 +596,12 @@ def test_the_continuity_exchange_lets_a_dense_bed_settle_calmly(tmp_path):
     (measured 0.03 at the start, 1e-13 once packed).  The pressure drop over the bed, less the
     hydrostatic part, alternates from step to step once the bed packs (its particles rattle at
     up to 4 mm/s while their mean settles at 4e-5 m/s, and ∂α/∂t drives the pressure), so
-    single steps are no measure of it:
-    averaged over 10 steps (20 ms) it stays within the physical 0 ... 1 x the bed's buoyant
-    weight per area, with 10 % for the P1 pressure's overshoot at the bed's ends (+9 % in the
-    fluidised bed above), and its step-to-step jumps below 5 x that weight (the held exchange
-    swings by 80 x at 1 s).  Measured in three realisations (the inlet velocity changed by
-    ±1e-4 relative): the average 0.07-0.10 ... 1.019, the jumps at most 2.8-3.5 x, the single
-    steps -1.6 ... 2.2 x."""
+    single steps are no measure of it: averaged over 10 steps (20 ms) it stays within the
+    physical 0 ... 1 x the bed's buoyant weight per area, with 10 % for the P1 pressure's
+    overshoot at the bed's ends (+9 % in the fluidised bed above), and its step-to-step jumps
+    below 5 x that weight (the held exchange swings by 80 x at 1 s).  Measured in three
+    realisations (the inlet velocity changed by ±1e-4 relative): the average 0.07-0.10 ...
+    1.019, the jumps at most 2.8-3.5 x, the single steps -1.6 ... 2.2 x."""
     said, h = _dense_bed(tmp_path, 1.5, "continuity")
     assert not [m for m in said if AMPLIFYING in m]
     assert h["exchange_amplification"].max() < 1.0
