@@ -11,8 +11,9 @@ one-rank run's (round-off, amplified by the contacts).
     python3 benchmarks/dem_split.py            # 16,000 spheres, 2000 steps
     python3 benchmarks/dem_split.py --quick    # 2,000 spheres, 300 steps
 
-Writes benchmarks/results/dem_split.csv.  Runs ``mpirun -n 2`` itself (as root it passes
---allow-run-as-root); ``--worker`` is that run's entry point.
+Writes benchmarks/results/dem_split.csv.  Runs ``mpirun -n 2`` itself (vansdem_util.launch's
+launcher; Open MPI is allowed to run as root by its environment variables); ``--worker`` is that
+run's entry point.
 """
 
 from __future__ import annotations

@@ -533,12 +533,11 @@ class FluidSolver:
         n_own = im.size_local * self.W.dofmap.index_map_bs
         own = np.sort(sub_to_W[sub_to_W < n_own] + im.local_range[0]).astype(np.int32)
         iset = PETSc.IS().createGeneral(own, comm=self.comm)
-        blocked = len(own) % bs == 0
-        if bs > 1 and blocked:
-            blocks = own.reshape(-1, bs)
-            blocked = bool(np.all(blocks - blocks[:, :1] == np.arange(bs)))
-        if bs > 1 and self.comm.allreduce(blocked, op=dx.MPI.LAND):  # (else GAMG aggregates dofs)
-            iset.setBlockSize(bs)
+        if bs > 1:  # in blocks of bs consecutive indices on every rank, else GAMG aggregates dofs
+            blocked = len(own) % bs == 0 and bool(
+                np.all(own.reshape(-1, bs) - own[::bs, None] == np.arange(bs)))
+            if self.comm.allreduce(blocked, op=dx.MPI.LAND):
+                iset.setBlockSize(bs)
         return iset
 
     # --- SNES callbacks -------------------------------------------------------------------------
