@@ -17,6 +17,7 @@ MODELS = ("A", "B")
 SCHEMES = ("bdf1", "bdf2", "bdf1-linearised", "bdf2-linearised")
 NONLINEAR = ("newton", "picard")
 PRESETS = ("auto", "direct", "iterative", "asm")
+SCHURS = ("auto", "selfp", "pcd", "pcd+selfp")  # the iterative preset's Schur approximation
 TIME_SCALES = ("step", "none")
 
 
@@ -94,6 +95,10 @@ class SolverOptions:
     keeps its one linear solve per equation and step with fresh matrices (kept ones failed: the
     Patankar sink ρε/k changes by orders of magnitude from step to step where k is near its
     floor); ``turbulence_interval`` makes it cheaper.
+    ``schur``: the ``iterative`` preset's Schur approximation: ``selfp`` (P1-P1 only), ``pcd``,
+    ``pcd+selfp`` (P1-P1 only: the sum of PCD's inverse and one AMG cycle on the selfp matrix,
+    whose Krylov count grows far less with the mesh than selfp's, at a higher count on coarse
+    meshes: docs/fluid.md) or ``auto`` (P1-P1: selfp; Taylor-Hood: pcd).
     ``petsc_options`` are set last under the prefix ``vansdem_fluid_`` and override everything.
     """
 
@@ -108,11 +113,13 @@ class SolverOptions:
     corrections: int = 1
     linearised_max_courant: float = 1.0
     linearised_rtol: float = 0.1
+    schur: str = "auto"
     petsc_options: dict = field(default_factory=dict)
 
     def __post_init__(self):
         require(self.preset in PRESETS, "preset", self.preset, f"one of {PRESETS}")
         require(self.nonlinear in NONLINEAR, "nonlinear", self.nonlinear, f"one of {NONLINEAR}")
+        require(self.schur in SCHURS, "schur", self.schur, f"one of {SCHURS}")
         require(0 < self.rtol < 1, "rtol", self.rtol, "must be in (0, 1)")
         require(self.atol >= 0, "atol", self.atol, "must be >= 0")
         require(self.max_it >= 1, "max_it", self.max_it, "must be >= 1")
@@ -177,6 +184,9 @@ class FluidParams:
         require(self.element in ELEMENTS, "element", self.element, f"one of {ELEMENTS}")
         require(self.model in MODELS, "model", self.model, f"one of {MODELS}")
         require(self.scheme in SCHEMES, "scheme", self.scheme, f"one of {SCHEMES}")
+        require(self.element == "P1-P1" or self.solver.schur in ("auto", "pcd"), "solver.schur",
+                self.solver.schur, "for Taylor-Hood 'auto' or 'pcd' (selfp needs the pressure "
+                "block of a stabilised pair)")
         require(not (self.steady and self.scheme.endswith("-linearised")), "scheme", self.scheme,
                 "is a time-stepping scheme: a steady solve iterates Newton to its tolerance "
                 "(use bdf1 or bdf2, or steady = false)")

@@ -132,6 +132,44 @@ class PressureConvectionDiffusion:
         self._scatter.scatter(yq, y, insert, reverse)
 
 
+class SchurSum:
+    """The Schur split's python PC for the stabilised P1-P1 pair (``schur = "pcd+selfp"``): PCD's
+    inverse plus one AMG cycle on PETSc's selfp matrix (PSPG's block minus B diag(F)⁻¹Bᵀ), a sum
+    of inverses as in Cahouet & Chabard (1988), each term carrying what the other misses.
+
+    On DFG 3D-1Z (docs/fluid.md) selfp alone misses the smooth pressure modes, more as the mesh
+    is refined, and PCD alone misses PSPG's block; their sum keeps the Krylov count per Newton
+    step nearly flat over the levels, where selfp's almost doubles per level.  Both inverses
+    are negative (S is), so the sum is taken as it is.  The AMG cycle reads ``{prefix}pc_*``.
+    """
+
+    def __init__(self, pcd: PressureConvectionDiffusion, prefix: str):
+        self.pcd = pcd
+        self._prefix = prefix
+        self._amg = None
+        self._z = None
+
+    def update(self) -> None:
+        self.pcd.update()
+
+    def setUp(self, pc) -> None:
+        self.pcd.setUp(pc)
+        P = pc.getOperators()[1]  # the selfp matrix
+        if self._amg is None:
+            self._amg = PETSc.PC().create(P.comm)
+            self._amg.setOptionsPrefix(self._prefix)
+            self._amg.setType("hypre" if petsc_has("hypre") else "gamg")
+            self._amg.setFromOptions()
+            self._z = P.createVecLeft()
+        self._amg.setOperators(P, P)
+        self._amg.setUp()
+
+    def apply(self, pc, x, y) -> None:
+        self.pcd.apply(pc, x, y)
+        self._amg.apply(x, self._z)
+        y.axpy(1.0, self._z)
+
+
 def _value(c) -> float:
     """The value of a Constant or of a product of Constants (the BDF weight over the step)."""
     if isinstance(c, (int, float)):

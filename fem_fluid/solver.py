@@ -347,6 +347,7 @@ class FluidSolver:
             limit = so.direct_max_dofs if self.gdim == 2 else so.direct_max_dofs // 4
             preset = "direct" if n <= limit else "iterative"
         self.preset = preset
+        self.schur = None  # the iterative preset's Schur approximation (below)
         if self.bc.no_penetration is not None and preset != "direct":
             self.bc.no_penetration.kappa = KAPPA_ITERATIVE
         # (a jacobian_lag is kept by _assemble_J, not by PETSc's lag options: its count and the
@@ -374,17 +375,26 @@ class FluidSolver:
                                  fieldsplit_u_mg_levels_ksp_max_it=2,
                                  fieldsplit_u_mg_levels_pc_type="bjacobi",
                                  fieldsplit_u_mg_levels_sub_pc_type="ilu")
-            if self.params.element == "P1-P1":
+            schur = so.schur
+            if schur == "auto":
+                schur = "selfp" if self.params.element == "P1-P1" else "pcd"
+            self.schur = schur
+            if schur in ("selfp", "pcd+selfp"):
                 # PETSc's selfp Schur matrix, PSPG's block minus B diag(F)^-1 B^T; hypre's
                 # hybrid Gauss-Seidel failed on it in the device's first small step (where
                 # PSPG's τ/Δt = 10 weights its rows), l1-Jacobi smoothing did not
                 opts.update(pc_fieldsplit_schur_precondition="selfp")
                 if petsc_has("hypre"):
-                    opts.update(ilu_smoothing, fieldsplit_p_pc_type="hypre",
-                                fieldsplit_p_pc_hypre_boomeramg_relax_type_all="l1scaled-Jacobi")
+                    amg = dict(pc_type="hypre", pc_hypre_boomeramg_relax_type_all="l1scaled-Jacobi")
+                    opts.update(ilu_smoothing)
                 else:  # GAMG on the selfp matrix stalled behind the ILU-smoothed velocity
                     # cycle on 2 ranks (DFG 3D-1Z, PETSc 3.24): GAMG's own smoothing on both
-                    opts.update(fieldsplit_p_pc_type="gamg")
+                    amg = dict(pc_type="gamg")
+                # pcd+selfp: the sum's AMG cycle on the selfp matrix (pcd.SchurSum) reads these
+                where = "fieldsplit_p_" if schur == "selfp" else "fieldsplit_p_sum_"
+                opts.update({where + k: v for k, v in amg.items()})
+                if schur == "pcd+selfp":
+                    opts.update(fieldsplit_p_pc_type="none")
             else:
                 # Taylor-Hood has no pressure block: selfp's B diag(F)^-1 B^T misses the
                 # convection, the Schur split takes PCD (pcd.py) instead
@@ -438,7 +448,7 @@ class FluidSolver:
         return snes
 
     def _new_pcd(self):
-        from .pcd import PressureConvectionDiffusion
+        from .pcd import PressureConvectionDiffusion, SchurSum
 
         fdim = self.gdim - 1
         self.msh.topology.create_connectivity(fdim, self.gdim)
@@ -446,10 +456,13 @@ class FluidSolver:
         facets = np.unique(np.concatenate(facets)) if facets else np.zeros(0, np.int32)
         inlet = fem.locate_dofs_topological(self.Q, fdim, facets.astype(np.int32))
         inv_dt = None if self.params.steady else (self.bdf[0], self.inv_dt)
-        return PressureConvectionDiffusion(
+        pcd = PressureConvectionDiffusion(
             self.Q, self.Q_to_W, self.W.dofmap.index_map.size_local, self.rho_c, self._mu_eff,
             self._alpha_form, self._u_ufl, inv_dt, inlet, self.options_prefix + "fieldsplit_p_",
             variable_viscosity=self.eddy_viscosity is not None)
+        if self.schur == "pcd+selfp":
+            return SchurSum(pcd, self.options_prefix + "fieldsplit_p_sum_")
+        return pcd
 
     def _attach_pcd(self) -> None:
         """The PCD context on the Schur split's PC: the split's sub-solvers exist only once the

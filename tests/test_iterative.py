@@ -1,8 +1,8 @@
-"""The ``iterative`` preset for Taylor-Hood P2-P1 in 3D (field-split Schur complement: PCD on the
-pressure, smoothed aggregation with ILU smoothing on the velocity) on a duct flow at Re 25 that
-develops from a parabolic-per-direction inflow: the direct solution to solver tolerance, serially
-and on 2 ranks, in a number of Krylov iterations per Newton step that stays bounded as the mesh
-is refined."""
+"""The ``iterative`` preset in 3D (field-split Schur complement: PCD on the pressure for Taylor-Hood
+P2-P1, selfp or PCD plus selfp for the stabilised P1-P1, smoothed aggregation with ILU smoothing
+on the velocity) on a duct flow at Re 25 that develops from a parabolic-per-direction inflow:
+the direct solution to solver tolerance, serially and on 2 ranks, in a number of Krylov
+iterations per Newton step that stays bounded as the mesh is refined."""
 
 import numpy as np
 import pytest
@@ -14,12 +14,12 @@ from meshes.benchmarks import box
 WALLS = ("ymin", "ymax", "zmin", "zmax")
 
 
-def duct(comm, n, preset, steady=True, eddy_viscosity=None, **kw):
+def duct(comm, n, preset, steady=True, eddy_viscosity=None, element="P2-P1", schur="auto", **kw):
     tm = box(comm, [0.0, 0.0, 0.0], [1.0, 0.25, 0.25], [4 * n, n, n])
     bcs = {"xmin": ff.VelocityInlet(profile="parabolic", velocity=1.0), "xmax": ff.Outlet(),
            **{w: ff.NoSlip() for w in WALLS}}
-    params = ff.FluidParams(density=1.0, viscosity=0.01, element="P2-P1", steady=steady,
-                            solver=ff.SolverOptions(preset=preset), **kw)
+    params = ff.FluidParams(density=1.0, viscosity=0.01, element=element, steady=steady,
+                            solver=ff.SolverOptions(preset=preset, schur=schur), **kw)
     mu_t = None
     if eddy_viscosity is not None:  # a DG0 field of the given expression in x
         mu_t = dx.dolfinx.fem.Function(dx.functionspace(tm.mesh, dx.element("DG", tm.mesh, 0)))
@@ -103,3 +103,43 @@ def test_taylor_hood_iterative_with_a_varying_eddy_viscosity(comm):
             assert s._pcd.Mv is not None
         w[preset] = s.w.x.array[: s.W.dofmap.index_map.size_local].copy()
     assert _relative_difference(comm, w["iterative"], w["direct"]) < 1e-8
+
+
+@pytest.mark.mpi
+def test_p1p1_pcd_plus_selfp_reproduces_the_direct_solution(comm):
+    w = {}
+    for preset in ("direct", "iterative"):
+        s, _ = duct(comm, 3, preset, element="P1-P1", schur="pcd+selfp")
+        s.solve_steady()
+        w[preset] = s.w.x.array[: s.W.dofmap.index_map.size_local].copy()
+    assert type(s._pcd).__name__ == "SchurSum"
+    assert _relative_difference(comm, w["iterative"], w["direct"]) < 1e-8
+
+
+def test_p1p1_pcd_plus_selfp_keeps_the_krylov_count_flat_where_selfp_grows(comm):
+    """Krylov iterations per Newton step on meshes of h, h/2, h/3 (serially: selfp 7.0, 10.7,
+    14.5; PCD plus selfp 26.3, 29.3, 29.3): selfp's count grows with 1/h (its B diag(F)⁻¹Bᵀ
+    underweights the smooth pressure modes), the sum's stays within the 30 % per halving of h.
+    With hypre's cycles: GAMG's (the 0.11 wheel has no hypre) give the sum 32, 49 and 61."""
+    from fem_fluid.linear import petsc_has
+
+    if not petsc_has("hypre"):
+        pytest.skip("without hypre the sum's count grows as selfp's does (docs/fluid.md)")
+    growth = {}
+    for schur in ("selfp", "pcd+selfp"):
+        per_step = []
+        for n in (2, 4, 6):
+            s, _ = duct(comm, n, "iterative", element="P1-P1", schur=schur)
+            s.solve_steady()
+            per_step.append(s.stats.linear_iterations / s.stats.newton_iterations)
+        growth[schur] = per_step[-1] / per_step[0]
+        assert max(per_step) < 100, (schur, per_step)
+    assert growth["pcd+selfp"] < 1.3, growth
+    assert growth["selfp"] > 1.5 * growth["pcd+selfp"], growth
+
+
+def test_taylor_hood_refuses_a_selfp_schur_approximation():
+    with pytest.raises(ff.FluidError, match=r"solver\.schur.*'selfp'.*Taylor-Hood"):
+        ff.FluidParams(element="P2-P1", solver=ff.SolverOptions(schur="selfp"))
+    with pytest.raises(ff.FluidError, match=r"schur.*'lsc'.*one of"):
+        ff.SolverOptions(schur="lsc")
