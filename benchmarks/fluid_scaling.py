@@ -3,7 +3,8 @@ square section, cylinder through its height, steady, Re 20, parabolic inflow of 
 
 For stabilised P1-P1 and Taylor-Hood P2-P1 (curved cells) over the mesh levels, with the
 ``direct`` preset (MUMPS) as far as it fits in memory and the ``iterative`` one (field-split
-Schur complement: selfp + AMG for P1-P1, PCD + smoothed aggregation for P2-P1): dofs, ranks,
+Schur complement: selfp + AMG for P1-P1, PCD + smoothed aggregation for P2-P1; for P1-P1 also
+``iterative:pcd+selfp``, the sum of PCD's and selfp's inverses): dofs, ranks,
 Newton and Krylov iterations, wall time, peak memory per rank and the errors of cD and cL
 against the FeatFlow reference.  Each case runs in its own MPI job (its peak memory is its own,
 and a factorisation that does not fit ends only that case).  Then the iterative P2-P1 level 0 on
@@ -53,6 +54,8 @@ CASES = [("P1-P1", 0, "direct"), ("P1-P1", 0, "iterative"),
          ("P2-P1", 1.5, "iterative"),
          ("P1-P1", 2, "direct"), ("P1-P1", 2, "iterative"),
          ("P2-P1", 2, "iterative")]
+# P1-P1's other Schur approximation (solver.schur = "pcd+selfp"), as a preset "iterative:SCHUR"
+CASES += [("P1-P1", lv, "iterative:pcd+selfp") for lv in (0, 1, 1.5, 2)]
 MPI_CHECK = [("P2-P1", 0, "iterative", n) for n in (1, 2, 4, 8)]
 # the device's fluid (fpp_default.toml) at its levels, about 4k to 3e5 tetrahedra.  The
 # generator's "finest" (about 1e6) is left out: MUMPS took 2.9 GB per rank at "finer" and grows
@@ -63,6 +66,14 @@ DEVICE = [("device", lv, p) for lv in ("coarse", "medium", "fine", "finer")
 COLUMNS = ["element", "level", "preset", "ranks", "status", "cells", "dofs", "newton", "krylov",
            "krylov_per_newton_max", "wall_s", "wall_per_step_s", "mesh_s", "setup_s",
            "peak_rss_gb_per_rank", "cD", "cL", "err_cD", "err_cL"]
+
+
+def _solver(options, preset: str):
+    """``options`` with the preset of a case: "PRESET" or "PRESET:SCHUR"."""
+    import dataclasses
+
+    kind, _, schur = preset.partition(":")
+    return dataclasses.replace(options, preset=kind, schur=schur or "auto")
 
 
 def worker(element: str, level: float, preset: str) -> None:
@@ -80,7 +91,7 @@ def worker(element: str, level: float, preset: str) -> None:
     bcs = {"inlet": ff.VelocityInlet(profile="parabolic", velocity=0.45), "walls": ff.NoSlip(),
            "cylinder": ff.NoSlip(), "outlet": ff.Outlet()}
     params = ff.FluidParams(density=1.0, viscosity=1e-3, element=element, steady=True,
-                            solver=ff.SolverOptions(preset=preset, rtol=1e-8))
+                            solver=_solver(ff.SolverOptions(rtol=1e-8), preset))
     s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, bcs)
     ksp_at = []  # the cumulative Krylov count at each Newton iterate
     s.snes.setMonitor(lambda snes, it, fn: ksp_at.append(snes.getLinearSolveIterations()))
@@ -125,7 +136,7 @@ def worker_device(level: str, preset: str, spinup_steps: int = 5, steps: int = 1
     tm = generators.load("fpp", comm, **dict(sc.mesh.generator_params(), level=level))
     mesh_s = time.perf_counter() - t0
     fp = sc.fluid.params
-    params = dataclasses.replace(fp, solver=dataclasses.replace(fp.solver, preset=preset))
+    params = dataclasses.replace(fp, solver=_solver(fp.solver, preset))
     s = ff.FluidSolver(tm.mesh, tm.facet_tags, tm.facet_names, params, sc.fluid.boundaries)
     row = dict(element="device", level=level, preset=preset, ranks=comm.size,
                cells=tm.num_cells(), dofs=s.num_dofs, mesh_s=mesh_s, setup_s=s.setup_s)
@@ -202,7 +213,7 @@ def plot(rows, path):
     fig, ax = plt.subplots(2, 2, figsize=(12, 9))
     ax = ax.ravel()
     for element, marker in (("P1-P1", "o"), ("P2-P1", "s")):
-        for preset, ls in (("direct", "--"), ("iterative", "-")):
+        for preset, ls in (("direct", "--"), ("iterative", "-"), ("iterative:pcd+selfp", ":")):
             rr = sorted((r for r in ok if r["element"] == element and r["preset"] == preset),
                         key=lambda r: int(r["dofs"]))
             if not rr:

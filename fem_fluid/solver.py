@@ -386,6 +386,9 @@ class FluidSolver:
                 opts.update(pc_fieldsplit_schur_precondition="selfp")
                 if petsc_has("hypre"):
                     amg = dict(pc_type="hypre", pc_hypre_boomeramg_relax_type_all="l1scaled-Jacobi")
+                    if self.gdim == 3:  # hypre's manual: 0.25 (its default) for 2D Laplacians,
+                        # 0.5-0.6 for 3D; 0.7 halved the device's count per Newton step
+                        amg["pc_hypre_boomeramg_strong_threshold"] = 0.7
                     opts.update(ilu_smoothing)
                 else:  # GAMG on the selfp matrix stalled behind the ILU-smoothed velocity
                     # cycle on 2 ranks (DFG 3D-1Z, PETSc 3.24): GAMG's own smoothing on both
