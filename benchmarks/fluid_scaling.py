@@ -57,12 +57,11 @@ CASES = [("P1-P1", 0, "direct"), ("P1-P1", 0, "iterative"),
 # P1-P1's other Schur approximation (solver.schur = "pcd+selfp"), as a preset "iterative:SCHUR"
 CASES += [("P1-P1", lv, "iterative:pcd+selfp") for lv in (0, 1, 1.5, 2)]
 MPI_CHECK = [("P2-P1", 0, "iterative", n) for n in (1, 2, 4, 8)]
-# the device's fluid (fpp_default.toml) at its levels, about 4k to 3e5 tetrahedra.  The
-# generator's "finest" (about 1e6) is left out: MUMPS took 2.9 GB per rank at "finer" and grows
-# faster than the dofs (4x), so it would not fit in 24 GB; the iterative preset's time per step
-# grows 6x per level here (hours at "finest").  Run it alone with --device finest iterative.
+# the device's fluid (fpp_default.toml) at its levels, about 4k to 1e6 tetrahedra; at "finest"
+# the iterative preset only: MUMPS took 2.9 GB per rank at "finer" and grows faster than the
+# dofs (4x), so it would not fit in 24 GB
 DEVICE = [("device", lv, p) for lv in ("coarse", "medium", "fine", "finer")
-          for p in ("direct", "iterative")]
+          for p in ("direct", "iterative")] + [("device", "finest", "iterative")]
 COLUMNS = ["element", "level", "preset", "ranks", "status", "cells", "dofs", "newton", "krylov",
            "krylov_per_newton_max", "wall_s", "wall_per_step_s", "mesh_s", "setup_s",
            "peak_rss_gb_per_rank", "cD", "cL", "err_cD", "err_cL"]

@@ -74,9 +74,10 @@ class SolverOptions:
 
     ``preset``: ``direct`` (MUMPS LU), ``iterative`` (FGMRES + block upper-triangular Schur
     field split, one smoothed-aggregation cycle with ILU smoothing on the velocity block;
-    P1-P1: PETSc's selfp Schur approximation with one hypre cycle of l1-Jacobi smoothing
-    (without hypre: GAMG on both blocks with its own smoothing); Taylor-Hood: the pressure
-    convection-diffusion approximation of ``pcd.py`` on the Schur block, which a scene's
+    P1-P1: PETSc's selfp Schur approximation with one hypre cycle of l1-Jacobi smoothing,
+    strong threshold 0.9 in 3D (without hypre: GAMG on both blocks with its own smoothing);
+    Taylor-Hood: the pressure convection-diffusion approximation of ``pcd.py`` on the Schur
+    block (``schur`` below chooses; a scene's
     ``fieldsplit_p_pc_type`` or ``pc_fieldsplit_schur_precondition`` replaces), ``asm`` (GMRES +
     additive Schwarz with ILU sub-solves; for P1-P1 only, ILU breaks down on the zero pressure
     block of Taylor-Hood), ``auto`` (direct up to ``direct_max_dofs`` dofs in 2D and a quarter
@@ -97,8 +98,8 @@ class SolverOptions:
     floor); ``turbulence_interval`` makes it cheaper.
     ``schur``: the ``iterative`` preset's Schur approximation: ``selfp`` (P1-P1 only), ``pcd``,
     ``pcd+selfp`` (P1-P1 only: the sum of PCD's inverse and one AMG cycle on the selfp matrix,
-    whose Krylov count grows far less with the mesh than selfp's, at a higher count on coarse
-    meshes: docs/fluid.md) or ``auto`` (P1-P1: selfp; Taylor-Hood: pcd).
+    whose Krylov count grows far less with the mesh than selfp's, at about twice its cost on
+    the meshes measured: docs/fluid.md) or ``auto`` (P1-P1: selfp; Taylor-Hood: pcd).
     ``petsc_options`` are set last under the prefix ``vansdem_fluid_`` and override everything.
     """
 

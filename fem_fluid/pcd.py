@@ -139,7 +139,7 @@ class SchurSum:
 
     On DFG 3D-1Z (docs/fluid.md) selfp alone misses the smooth pressure modes, more as the mesh
     is refined, and PCD alone misses PSPG's block; their sum keeps the Krylov count per Newton
-    step nearly flat over the levels, where selfp's almost doubles per level.  Both inverses
+    step nearly flat over the levels, where selfp's grows by a third per level.  Both inverses
     are negative (S is), so the sum is taken as it is.  The AMG cycle reads ``{prefix}pc_*``.
     """
 

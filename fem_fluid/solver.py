@@ -387,8 +387,10 @@ class FluidSolver:
                 if petsc_has("hypre"):
                     amg = dict(pc_type="hypre", pc_hypre_boomeramg_relax_type_all="l1scaled-Jacobi")
                     if self.gdim == 3:  # hypre's manual: 0.25 (its default) for 2D Laplacians,
-                        # 0.5-0.6 for 3D; 0.7 halved the device's count per Newton step
-                        amg["pc_hypre_boomeramg_strong_threshold"] = 0.7
+                        # 0.5-0.6 for 3D, 0.9 for elasticity; on the selfp matrix's wide stencil
+                        # 0.9 took the device's count per Newton step from growing 3x per level
+                        # to about flat (docs/fluid.md)
+                        amg["pc_hypre_boomeramg_strong_threshold"] = 0.9
                     opts.update(ilu_smoothing)
                 else:  # GAMG on the selfp matrix stalled behind the ILU-smoothed velocity
                     # cycle on 2 ranks (DFG 3D-1Z, PETSc 3.24): GAMG's own smoothing on both

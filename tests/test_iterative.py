@@ -117,8 +117,8 @@ def test_p1p1_pcd_plus_selfp_reproduces_the_direct_solution(comm):
 
 
 def test_p1p1_pcd_plus_selfp_keeps_the_krylov_count_flat_where_selfp_grows(comm):
-    """Krylov iterations per Newton step on meshes of h, h/2, h/3 (serially: selfp 7.0, 10.7,
-    14.5; PCD plus selfp 26.3, 29.3, 29.3): selfp's count grows with 1/h (its B diag(F)⁻¹Bᵀ
+    """Krylov iterations per Newton step on meshes of h, h/2, h/3 (serially: selfp 7.0, 10.9,
+    14.5; PCD plus selfp 27.0, 32.3, 32.3): selfp's count grows with 1/h (its B diag(F)⁻¹Bᵀ
     underweights the smooth pressure modes), the sum's stays within the 30 % per halving of h.
     With hypre's cycles: GAMG's (the 0.11 wheel has no hypre) give the sum 32, 49 and 61."""
     from fem_fluid.linear import petsc_has
