@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 
 from coupling.app import cli
+from coupling.app.checkpoint import MANIFEST
 from coupling.app.coupled_run import _outlet, _plane_or_cylinder
 from coupling.app.scene import SceneError, load_scene
 from coupling.study import contacts as pp
 from coupling.study.sweep import (
     Case,
+    _checkpoint_of,
     _finished,
     apply_changes,
     case_texts,
@@ -473,6 +475,14 @@ def test_sweep_sets_array_entries_and_takes_over_a_run_of_the_same_scene(tmp_pat
     (tmp_path / "summary.json").write_text('{"status": "finished"}')
     (tmp_path / "scene.toml").write_text(changed)
     assert not _finished(str(tmp_path), texts["x"])
+    # an interrupted run of the same scene continues from its last complete checkpoint
+    (tmp_path / "scene.toml").write_text(other)
+    assert _checkpoint_of(str(tmp_path), texts["x"]) is None  # none written yet
+    (tmp_path / "checkpoint").mkdir()
+    (tmp_path / "checkpoint" / MANIFEST).write_text("{}")
+    assert _checkpoint_of(str(tmp_path), texts["x"]) == str(tmp_path / "checkpoint")
+    (tmp_path / "scene.toml").write_text(changed)
+    assert _checkpoint_of(str(tmp_path), texts["x"]) is None
 
 
 def test_scene_dump_reads_back_equal():

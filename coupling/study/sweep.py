@@ -273,6 +273,15 @@ REALISATIONS = 5  # per case, unless the sweep file or --realisations says other
 SEED_STRIDE = 1000  # realisation k's insertion seeds: the scene's + SEED_STRIDE (k - 1)
 
 
+def _checkpoint_of(d: str, text: str) -> str | None:
+    """The checkpoint an interrupted run of this scene in ``d`` continues from, if it left one
+    (its manifest names a complete set), else None."""
+    from ..app.checkpoint import MANIFEST
+
+    ck = os.path.join(d, "checkpoint")
+    return ck if os.path.exists(os.path.join(ck, MANIFEST)) and _same_scene(d, text) else None
+
+
 def realisation_text(text: str, k: int) -> str:
     """The scene of realisation ``k`` (1: the scene as written): every insertion's seed moved by
     SEED_STRIDE (k - 1) and the dispersion's by k - 1, everything else equal."""
@@ -325,10 +334,7 @@ def run_sweep(path: str, output: str | None = None, comm=None, log=print, jobs: 
         if _finished(d, text):
             say(f"[vansdem] sweep {name}: case {label}: finished before, skipped")
             continue
-        ck = os.path.join(d, "checkpoint")
-        restart = None
-        if os.path.exists(os.path.join(ck, "manifest.json")) and _same_scene(d, text):
-            restart = ck
+        restart = _checkpoint_of(d, text)
         spath = os.path.join(d, "case.toml")
         if comm.rank == 0:
             os.makedirs(d, exist_ok=True)
